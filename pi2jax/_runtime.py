@@ -5,6 +5,9 @@ environment before the first array is created. ``--xla_cpu_use_fusion_emitters=f
 default emitters a vmapped 7-DOF kinematic chain did not finish compiling in 17 minutes on a 2-core
 CPU (LLVM register allocation of one huge fusion); without them it compiles in seconds and the
 3-DOF arm runs 1.2-1.8x faster (measurements in ../DESIGN.md of the project's shared notes).
+
+``JAX_NUM_CPU_DEVICES``: one JAX CPU device per core (unless already set), so that the K roll-outs
+can be split over the cores (pi2jax/sharding.py); MJX on one CPU device uses about 1.3 cores.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import sys
 
 _XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false",)
 
@@ -25,7 +29,21 @@ def _set_xla_flags() -> None:
     os.environ["XLA_FLAGS"] = flags
 
 
+def _set_cpu_devices() -> None:
+    if "JAX_NUM_CPU_DEVICES" in os.environ:
+        return
+    n = os.cpu_count() or 1
+    if "jax" not in sys.modules:
+        os.environ["JAX_NUM_CPU_DEVICES"] = str(n)
+        return
+    import jax
+
+    with contextlib.suppress(RuntimeError):  # the backend already started: keep its devices
+        jax.config.update("jax_num_cpu_devices", n)
+
+
 _set_xla_flags()
+_set_cpu_devices()
 
 
 def import_mjx():

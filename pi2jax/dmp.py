@@ -8,6 +8,7 @@ the gain schedules (Eq. 22); each DOF has its own transformation system (Eq. 14)
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -106,15 +107,49 @@ def forcing(config: DMPConfig, theta: jax.Array, q0: jax.Array, goal: jax.Array)
     return jnp.sum(g[:, None, :] * theta, axis=-1) * (goal - q0)[None, :]
 
 
+@functools.lru_cache(maxsize=32)
+def _responses(config: DMPConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 14 under Euler is linear: q_n = [R_q]_n . [theta (g - q0), g, q0] (and v likewise).
+
+    Integrates the Euler recurrence once, in float64, for each input column: the B forcing basis
+    functions (unit weight, unit span), the goal term and the start q0. Returns R_q, R_v: (N, B + 2).
+    """
+    tau, dt, a, bt = config.tau, config.dt, config.alpha, config.beta
+    g = forcing_basis(config)  # (N, B)
+    n, b = g.shape
+    f = np.concatenate([g, np.zeros((n, 2))], axis=1)  # forcing of each column
+    goal = np.zeros(b + 2)
+    goal[b] = 1.0
+    q, v = np.zeros(b + 2), np.zeros(b + 2)
+    q[b + 1] = 1.0  # the q0 column starts at 1
+    r_q, r_v = np.empty((n, b + 2)), np.empty((n, b + 2))
+    for i in range(n):
+        r_q[i], r_v[i] = q, v
+        vdot = tau * (a * (bt * (goal - q) - v) + f[i])
+        q, v = q + dt * tau * v, v + dt * vdot
+    return r_q, r_v
+
+
 def integrate(config: DMPConfig, theta: jax.Array, q0: jax.Array, goal: jax.Array) -> Trajectory:
     """Integrate Eq. 14 with explicit Euler at the control period dt.
 
     v' = tau (alpha (beta (g - q) - v) + f_t),  q' = tau v, starting at q = q0, v = 0.
     Output sample n is the state at t_n: q_d = q, qd_d = tau v, qdd_d = tau v'.
     theta: (D, B) or (N, D, B); q0, goal: (D,). Returns a Trajectory of (N, D) arrays.
+
+    With theta constant over time the recurrence is linear in (theta (g - q0), g, q0), so its
+    solution is a product with precomputed responses (:func:`_responses`): no sequential loop.
+    Per-step theta (N, D, B) runs the recurrence as a ``lax.scan``.
     """
     tau, dt, a, bt = config.tau, config.dt, config.alpha, config.beta
     f = forcing(config, theta, q0, goal)
+    q0 = jnp.asarray(q0, f.dtype)
+    goal = jnp.asarray(goal, f.dtype)
+    if theta.ndim == 2:
+        r_q, r_v = (jnp.asarray(r, f.dtype) for r in _responses(config))
+        inputs = jnp.concatenate([theta.T * (goal - q0)[None, :], goal[None, :], q0[None, :]], axis=0)  # (B + 2, D)
+        q, v = r_q @ inputs, r_v @ inputs
+        return Trajectory(q, tau * v, tau * tau * (a * (bt * (goal - q) - v) + f))
 
     def step(carry, f_t):
         q, v = carry
@@ -122,7 +157,6 @@ def integrate(config: DMPConfig, theta: jax.Array, q0: jax.Array, goal: jax.Arra
         out = (q, tau * v, tau * vdot)
         return (q + dt * tau * v, v + dt * vdot), out
 
-    q0 = jnp.asarray(q0, f.dtype)
     _, (q, qd, qdd) = jax.lax.scan(step, (q0, jnp.zeros_like(q0)), f)
     return Trajectory(q, qd, qdd)
 

@@ -4,11 +4,13 @@
 
 Data flow (Table 1): eps ~ N(0, sigma^2 gamma^n) per group -> vmap over K of [DMP + gain schedule
 -> lax.scan(PD + mjx.step)] -> per-step costs (K, N) -> PI² update -> theta + dtheta -> keep the
-best roll-outs for the next update -> one noiseless evaluation roll-out.
+best roll-outs for the next update. The noiseless evaluation roll-out of theta (Table 1's last line)
+rides in the same batch as row K + 1, so ``Metrics`` of update n report the policy after n - 1 updates.
 """
 
 from __future__ import annotations
 
+import time
 from typing import NamedTuple
 
 import jax
@@ -16,8 +18,10 @@ import jax.numpy as jnp
 import optax
 
 from pi2jax import dmp, gains
+from pi2jax.native_engine import native_rollout
 from pi2jax.pi2 import pi2_update
 from pi2jax.rollout import Plan, Record, rollout
+from pi2jax.sharding import shard_rollouts
 from pi2jax.task import GROUPS, Task, start_angles
 
 
@@ -49,10 +53,12 @@ class Evaluation(NamedTuple):
 
 
 class Metrics(NamedTuple):
-    """Per update. cost, components: of the noiseless evaluation of the updated theta;
+    """Per update. cost, components, evaluation: the noiseless roll-out of ``state.theta``, the policy
+    whose noisy roll-outs this update used (the policy before the update; it runs in the same batch as
+    the K noisy roll-outs, so one compiled physics scan serves both);
     rollout_costs: (K,) S at t_0 of the K roll-outs (NaN where not usable); n_failed: () roll-outs with NaN/inf cost;
     skipped: () bool, True when no roll-out was usable and theta was left unchanged;
-    noise_variance: {group: ()} the variance used; evaluation: the evaluation roll-out."""
+    noise_variance: {group: ()} the variance used."""
 
     cost: jax.Array
     components: dict
@@ -105,7 +111,10 @@ def simulate(task: Task, params: dict):
 
     Returns (plan, record, step_costs {name: (N,)}, terminal_costs {name: ()})."""
     p = plan(task, params)
-    record = rollout(task.model, task.data, p, task.spec.wiring, task.hyper.tau_limit)
+    if task.spec.engine == "mjx":
+        record = rollout(task.model, task.data, p, task.spec.wiring, task.hyper.tau_limit)
+    else:
+        record = native_rollout(task.spec.engine, task.data, p, task.hyper.tau_limit)
     step, terminal = task.spec.cost_fn(record, p, task.hyper.cost, task.spec.dmp.dt)
     return p, record, step, terminal
 
@@ -117,12 +126,15 @@ def _totals(step: dict, terminal: dict):
     return q, phi
 
 
-def evaluate(task: Task, theta: dict) -> Evaluation:
-    """The noiseless roll-out of Table 1's last line: R = phi_N + sum_i r_i of theta."""
-    p, record, step, terminal = simulate(task, theta)
+def _evaluation(p: Plan, record: Record, step: dict, terminal: dict) -> Evaluation:
     components = {k: jnp.sum(v) for k, v in step.items()} | dict(terminal)
     q, phi = _totals(step, terminal)
     return Evaluation(jnp.sum(q) + phi, components, p, record)
+
+
+def evaluate(task: Task, theta: dict) -> Evaluation:
+    """The noiseless roll-out of Table 1's last line: R = phi_N + sum_i r_i of theta."""
+    return _evaluation(*simulate(task, theta))
 
 
 def noise_variance(task: Task, update: jax.Array) -> dict:
@@ -131,10 +143,13 @@ def noise_variance(task: Task, update: jax.Array) -> dict:
     return {g: task.hyper.sigma2[g] * task.hyper.gamma ** update.astype(task.hyper.gamma.dtype) for g in GROUPS}
 
 
-def iteration(task: Task, state: PI2State, key: jax.Array) -> tuple[PI2State, Metrics]:
-    """One PI² update (Table 1) with elite reuse and one evaluation roll-out. Pure; jit it."""
+def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Mesh | None = None) -> tuple[PI2State, Metrics]:
+    """One PI² update (Table 1) with elite reuse and one evaluation roll-out. Pure; jit it.
+
+    mesh: a 1-D device mesh (:func:`pi2jax.sharding.rollout_mesh`) to split the K new roll-outs
+    over, e.g. the CPU's cores as JAX devices; None runs them as one vmap on one device. Static."""
     spec = task.spec
-    n_new, n_steps = spec.n_rollouts, spec.dmp.n_steps
+    n_new = spec.n_rollouts
     variance = noise_variance(task, state.update)
     keys = dict(zip(GROUPS, jax.random.split(key, len(GROUPS))))
     samples_new = {
@@ -143,7 +158,19 @@ def iteration(task: Task, state: PI2State, key: jax.Array) -> tuple[PI2State, Me
         for g in GROUPS
     }
 
-    _, _, step, terminal = jax.vmap(simulate, in_axes=(None, 0))(task, samples_new)
+    # The K noisy roll-outs and, as row K, the noiseless one of theta: one batch, one physics scan.
+    def as_sample(x, like):
+        return jnp.broadcast_to(x, like.shape[1:])[None]
+
+    rows = {g: jnp.concatenate([samples_new[g], as_sample(state.theta[g], samples_new[g])]) for g in GROUPS}
+    batch = jax.vmap(simulate, in_axes=(None, 0))
+    if mesh is not None and task.spec.engine == "mjx":  # the native engine threads by itself
+        batch = shard_rollouts(batch, mesh)
+    plans, records, step_all, terminal_all = batch(task, rows)
+    step = {k: v[:n_new] for k, v in step_all.items()}
+    terminal = {k: v[:n_new] for k, v in terminal_all.items()}
+    last = lambda tree: jax.tree.map(lambda x: x[n_new], tree)  # noqa: E731
+    evaluation = _evaluation(last(plans), last(records), last(step_all), last(terminal_all))
     q_new, phi_new = _totals(step, terminal)
 
     # New roll-outs first, then the elites of the previous update.
@@ -153,10 +180,7 @@ def iteration(task: Task, state: PI2State, key: jax.Array) -> tuple[PI2State, Me
     finite = jnp.all(jnp.isfinite(q), axis=1) & jnp.isfinite(phi)
     valid = finite & jnp.concatenate([jnp.ones((n_new,), bool), state.elite_valid])
 
-    def per_step(x):  # (K, D, B) -> (K, N, D, B); per-step samples pass through
-        return x if spec.noise_per_step else jnp.broadcast_to(x[:, None], (x.shape[0], n_steps, *x.shape[1:]))
-
-    eps = {g: per_step(samples[g] - state.theta[g]) for g in GROUPS}  # elites re-expressed against theta
+    eps = {g: samples[g] - state.theta[g] for g in GROUPS}  # (K, [N,] D, B); elites re-expressed against theta
     b_gain = _gain_basis(task)
     basis = {"traj": jnp.asarray(dmp.forcing_basis(spec.dmp)), "gain": jnp.asarray(b_gain.psi)}
     activations = {"traj": jnp.asarray(dmp.dmp_basis(spec.dmp).w), "gain": jnp.asarray(b_gain.w)}
@@ -190,7 +214,6 @@ def iteration(task: Task, state: PI2State, key: jax.Array) -> tuple[PI2State, Me
         elite_terminal_costs=phi[best],
         elite_valid=valid[best],
     )
-    evaluation = evaluate(task, theta)
     metrics = Metrics(
         cost=evaluation.cost,
         components=evaluation.components,
@@ -203,5 +226,29 @@ def iteration(task: Task, state: PI2State, key: jax.Array) -> tuple[PI2State, Me
     return new_state, metrics
 
 
-jit_iteration = jax.jit(iteration)
+jit_iteration = jax.jit(iteration, static_argnames="mesh")
+
+
+class CompiledIteration:
+    """``step(state, key) -> (state, metrics)``: :func:`iteration` for one task, compiled once.
+
+    The task's arrays (an ``mjx.Model`` has some 200) are flattened once here, so a call does not walk
+    the model's pytree in Python (about 1 ms per call, a tenth of an iteration at small K).
+    compile_s: seconds spent tracing, lowering and compiling (less with the persistent cache).
+    """
+
+    def __init__(self, task: Task, mesh: jax.sharding.Mesh | None = None, key: jax.Array | None = None):
+        leaves, treedef = jax.tree.flatten(task)
+        self.task, self._leaves = task, leaves
+
+        def run(leaves, state, key):
+            return iteration(jax.tree.unflatten(treedef, leaves), state, key, mesh)
+
+        key = jax.random.PRNGKey(0) if key is None else key
+        t0 = time.perf_counter()
+        self._compiled = jax.jit(run).lower(leaves, init(task), key).compile()
+        self.compile_s = time.perf_counter() - t0
+
+    def __call__(self, state: PI2State, key: jax.Array) -> tuple[PI2State, Metrics]:
+        return self._compiled(self._leaves, state, key)
 jit_evaluate = jax.jit(evaluate)

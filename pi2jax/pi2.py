@@ -35,31 +35,39 @@ class Pi2Result(NamedTuple):
     n_invalid: jax.Array
 
 
-def project_noise(basis: jax.Array, eps: jax.Array) -> jax.Array:
-    """M_{t_i} eps_{t_i} with M = R^-1 g g^T / (g^T R^-1 g) (Table 1); R = r I cancels.
+def noise_coefficients(basis: jax.Array, eps: jax.Array) -> jax.Array:
+    """c with M_{t_i} eps_{t_i} = c g_{t_i}, M = R^-1 g g^T / (g^T R^-1 g) (Table 1); R = r I cancels.
 
-    basis: (N, B) g_{t_i}; eps: (K, N, D, B). Returns (K, N, D, B): the component of the noise
-    along g_{t_i}, the only part of it that changed the roll-out at time t_i.
+    basis: (N, B) g_{t_i}; eps: (K, N, D, B), or (K, D, B) for noise constant over the roll-out.
+    Returns (K, N, D): c = g^T eps / g^T g (0 where g = 0). M eps lies along g, so the projected
+    noise is carried by these K N D numbers instead of K N D B.
     """
     gg = jnp.sum(basis * basis, axis=-1)  # (N,)
-    coef = jnp.einsum("nb,kndb->knd", basis, eps)
-    coef = jnp.where(gg[None, :, None] > 0, coef / jnp.where(gg > 0, gg, 1.0)[None, :, None], 0.0)
-    return coef[..., None] * basis[None, :, None, :]
+    coef = jnp.einsum("nb,kdb->knd", basis, eps) if eps.ndim == 3 else jnp.einsum("nb,kndb->knd", basis, eps)
+    return jnp.where(gg[None, :, None] > 0, coef / jnp.where(gg > 0, gg, 1.0)[None, :, None], 0.0)
 
 
-def control_cost(theta: dict, projected_noise: dict, control_weight: dict) -> jax.Array:
+def project_noise(basis: jax.Array, eps: jax.Array) -> jax.Array:
+    """M_{t_i} eps_{t_i} (Table 1), the component of the noise along g_{t_i}, the only part of it
+    that changed the roll-out at time t_i. basis: (N, B); eps: (K, N, D, B) or (K, D, B).
+    Returns (K, N, D, B)."""
+    return noise_coefficients(basis, eps)[..., None] * basis[None, :, None, :]
+
+
+def control_cost(theta: dict, coefficients: dict, basis: dict, control_weight: dict) -> jax.Array:
     """(theta + M eps)^T R (theta + M eps) per roll-out and step, summed over groups and DOFs.
 
-    theta: {group: (D, B)}; projected_noise: {group: (K, N, D, B)}; control_weight: {group: ()}.
-    Returns (K, N).
+    With M eps = c g: r (|theta_d|^2 + 2 c theta_d^T g + c^2 |g|^2), summed over d.
+    theta: {group: (D, B)}; coefficients: {group: (K, N, D)} (:func:`noise_coefficients`);
+    basis: {group: (N, B)}; control_weight: {group: ()}. Returns (K, N).
     """
-    per_group = jax.tree.map(
-        lambda th, me, r: r * jnp.sum((th + me) ** 2, axis=(-2, -1)),
-        theta,
-        projected_noise,
-        control_weight,
-    )
-    return sum(jax.tree.leaves(per_group))
+
+    def one(th, c, g, r):
+        th_g = jnp.einsum("db,nb->nd", th, g)  # (N, D)
+        gg = jnp.sum(g * g, axis=-1)[None, :, None]
+        return r * jnp.sum(jnp.sum(th * th, axis=-1) + 2.0 * c * th_g[None] + c * c * gg, axis=-1)
+
+    return sum(jax.tree.leaves(jax.tree.map(one, theta, coefficients, basis, control_weight)))
 
 
 def _reverse_cumsum(x: jax.Array) -> jax.Array:
@@ -98,33 +106,32 @@ def probabilities(S: jax.Array, h: jax.Array, valid: jax.Array | None = None) ->
     return e / jnp.where(total > 0, total, 1.0)
 
 
-def time_averaged_update(P: jax.Array, projected_noise: jax.Array, activations: jax.Array) -> jax.Array:
+def time_averaged_update(P: jax.Array, coefficients: jax.Array, basis: jax.Array, activations: jax.Array) -> jax.Array:
     """[dtheta]_j = sum_i (N-i) w_{j,t_i} [dtheta_{t_i}]_j / sum_i (N-i) w_{j,t_i}, with
-    dtheta_{t_i} = sum_k P_{i,k} M_{t_i} eps_{i,k} (Table 1).
+    dtheta_{t_i} = sum_k P_{i,k} M_{t_i} eps_{i,k} = (sum_k P_{i,k} c_{i,k}) g_{t_i} (Table 1).
 
-    P: (K, N); projected_noise: (K, N, D, B); activations: (N, B) w_{j,t_i} (Eq. 17).
-    Returns (D, B).
+    P: (K, N); coefficients: (K, N, D) c of :func:`noise_coefficients`; basis: (N, B) g_{t_i};
+    activations: (N, B) w_{j,t_i} (Eq. 17). Returns (D, B).
     """
     n = P.shape[1]
-    safe = jnp.where((P > 0)[:, :, None, None], projected_noise, 0.0)
-    step_update = jnp.einsum("kn,kndb->ndb", P, safe)  # dtheta_{t_i}
+    along = jnp.einsum("kn,knd->nd", P, jnp.where((P > 0)[:, :, None], coefficients, 0.0))  # dtheta_{t_i} = along g
     weights = (n - jnp.arange(n))[:, None] * activations  # (N, B)
-    return jnp.einsum("nb,ndb->db", weights, step_update) / jnp.sum(weights, axis=0)[None, :]
+    return jnp.einsum("nb,nd->db", weights * basis, along) / jnp.sum(weights, axis=0)[None, :]
 
 
 def pi2_update(theta, eps, basis, activations, state_costs, terminal_costs, control_weight, h, valid=None) -> Pi2Result:
     """One PI² update (Table 1) over all parameter groups at once.
 
-    theta: {group: (D, B)}; eps: {group: (K, N, D, B)} (constant noise broadcast over N);
+    theta: {group: (D, B)}; eps: {group: (K, N, D, B)}, or (K, D, B) for noise constant over the roll-out;
     basis: {group: (N, B)} g_t for the projection M; activations: {group: (N, B)} w_{j,t};
     state_costs: (K, N) q_t; terminal_costs: (K,) phi_N; control_weight: {group: ()} r of R = r I;
     h: () temperature constant; valid: (K,) bool or None.
     """
-    projected = jax.tree.map(project_noise, basis, eps)
-    S = cost_to_go(state_costs, terminal_costs, control_cost(theta, projected, control_weight))
+    coef = jax.tree.map(noise_coefficients, basis, eps)
+    S = cost_to_go(state_costs, terminal_costs, control_cost(theta, coef, basis, control_weight))
     P = probabilities(S, h, valid)
     ok = jnp.all(jnp.isfinite(S), axis=1)
     if valid is not None:
         ok = ok & jnp.asarray(valid, bool)
-    delta = jax.tree.map(lambda me, w: time_averaged_update(P, me, w), projected, activations)
+    delta = jax.tree.map(lambda c, g, w: time_averaged_update(P, c, g, w), coef, basis, activations)
     return Pi2Result(delta, P, S, jnp.sum(~ok).astype(jnp.int32))

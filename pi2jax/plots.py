@@ -11,6 +11,7 @@ learning_curve      Figures 3, 5, 9, 11 (right): cost per update, linear and log
 trajectories        Figures 4, 12: joint angles (top row) and gain schedules (bottom row).
 gain_schedules      Figures 7, 10: gain schedules only, one panel per joint.
 end_effector_paths  Figure 6: end-effector path projected on the x-y, x-z and y-z planes.
+throughput          benchmarks/throughput.py: roll-out steps/s against K per method, log-log, one panel per task.
 
 Line styles follow the paper: ``"thin"`` (initial policy, thin black line),
 ``"dashed"`` (intermediate update) and ``"thick"`` (final policy, thick solid line).
@@ -37,6 +38,7 @@ __all__ = [
     "end_effector_paths",
     "gain_schedules",
     "learning_curve",
+    "throughput",
     "trajectories",
 ]
 
@@ -435,3 +437,43 @@ def end_effector_paths(snapshots_xyz: Sequence[tuple[str, np.ndarray, str]],
         _save(fig, path)
     finally:
         plt.close(fig)
+
+
+#: Line properties of the throughput benchmark's methods.
+METHOD_STYLES: dict[str, dict] = {
+    "pi2jax-mjx": dict(color="tab:blue", marker="o", linestyle="-"),
+    "pi2jax-mujoco": dict(color="tab:green", marker="s", linestyle="-"),
+    "numpy-loop": dict(color="tab:red", marker="v", linestyle="--"),
+    "c-floor": dict(color="black", marker="D", linestyle=":"),
+}
+
+
+def throughput(rows: Sequence[Mapping], path: str | os.PathLike, *, title: str | None = None) -> None:
+    """Roll-out steps/s against K (log-log), one panel per task, one line per method.
+
+    rows: dicts with "task", "method", "K" and "steps_per_s" (benchmarks/throughput.py's results).
+    """
+    if not rows:
+        raise ValueError("throughput: no rows to plot")
+    for key in ("task", "method", "K", "steps_per_s"):
+        if any(key not in r for r in rows):
+            raise ValueError(f"throughput: every row needs {key!r}")
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    n_rows, n_cols = _grid(len(tasks))
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(COLUMN_WIDTH_IN * n_cols, ROW_HEIGHT_IN * n_rows), squeeze=False)
+    for ax, task in zip(axes.flat, tasks):
+        for method in dict.fromkeys(r["method"] for r in rows):
+            pts = sorted((r["K"], r["steps_per_s"]) for r in rows if r["task"] == task and r["method"] == method)
+            if pts:
+                k, sps = zip(*pts)
+                ax.loglog(k, sps, label=method, **METHOD_STYLES.get(method, {}))
+        ax.set_title(task)
+        ax.set_xlabel("roll-outs per update K")
+        ax.set_ylabel("roll-out steps / s")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in list(axes.flat)[len(tasks):]:
+        ax.set_visible(False)
+    axes.flat[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    _save(fig, path)

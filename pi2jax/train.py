@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from pi2jax import _runtime
+from pi2jax.native_engine import ENGINES
 from pi2jax.tasks import TASKS
 
 OUTPUTS = ("history.csv", "policy.npz", "summary.json", "learning_curve.png")
@@ -52,6 +53,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/TASK)")
     p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     p.add_argument("--bound-gain-weights", action="store_true", help="also clip the gain weights to [K_min, K_max] (the gains always are)")
+    p.add_argument("--engine", choices=ENGINES, default="mjx",
+                   help="roll-outs in MJX (default; all CPU cores as JAX devices) or in MuJoCo's C engine (mujoco.rollout)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     return p
 
@@ -96,6 +99,8 @@ def main(argv=None) -> int:
     import jax
 
     from pi2jax import iteration as it
+    from pi2jax.native_engine import use_engine
+    from pi2jax.sharding import rollout_mesh
     from pi2jax.tasks import make_task
 
     overrides = {} if args.rollouts is None else {"n_rollouts": args.rollouts}
@@ -108,6 +113,11 @@ def main(argv=None) -> int:
         return 2
     if args.bound_gain_weights:
         task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
+    try:
+        task = use_engine(task, args.engine)
+    except ValueError as err:
+        print(f"python -m pi2jax.train: error: {err}", file=sys.stderr)
+        return 2
     spec = task.spec
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -118,26 +128,29 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     state = it.init(task)
     key = jax.random.PRNGKey(args.seed)
-    step = it.jit_iteration.lower(task, state, key).compile()
-    evaluate = it.jit_evaluate.lower(task, state.theta).compile()
+    mesh = rollout_mesh(spec.n_rollouts + 1) if args.engine == "mjx" else None
+    step = it.CompiledIteration(task, mesh, key)
     compile_s = time.perf_counter() - t_start
+    devices = f"{mesh.size} devices" if mesh is not None else "1 device" if args.engine == "mjx" else "MuJoCo C engine"
     print(f"{spec.name}: K = {spec.n_rollouts} new + {spec.n_elite} elite roll-outs, N = {spec.dmp.n_steps} steps, "
-          f"{args.updates} updates; compiled in {compile_s:.1f} s", file=sys.stderr)
+          f"{args.updates} updates, {args.engine} ({devices}); compiled in {compile_s:.1f} s", file=sys.stderr)
 
-    ev = jax.device_get(evaluate(task, state.theta))
+    # Update u's call reports the noiseless roll-out of the policy it starts from (theta after u - 1
+    # updates), so one more call, whose update is discarded, evaluates the final policy.
     t0 = time.perf_counter()
-    rows = [_row(0, 0, ev.cost, ev.components, 0, 0.0)]
-    snapshots = {0: ev}
+    rows, snapshots = [], {}
     wanted = _snapshot_updates(spec, args.updates)
-    _progress(0, args.updates, ev.cost, ev.components)
-    for u in range(1, args.updates + 1):
+    n_failed = 0
+    for u in range(args.updates + 1):
         key, sub = jax.random.split(key)
-        state, metrics = step(task, state, sub)
+        new_state, metrics = step(state, sub)
         m = jax.device_get(metrics._replace(evaluation=None))
-        rows.append(_row(u, u * spec.n_rollouts, m.cost, m.components, m.n_failed, time.perf_counter() - t0))
+        rows.append(_row(u, u * spec.n_rollouts, m.cost, m.components, n_failed, time.perf_counter() - t0))
         if u in wanted:
             snapshots[u] = jax.device_get(metrics.evaluation)
         _progress(u, args.updates, m.cost, m.components)
+        if u < args.updates:
+            state, n_failed = new_state, m.n_failed
     train_s = time.perf_counter() - t0
     if sys.stderr.isatty():
         sys.stderr.write("\n")

@@ -2,6 +2,8 @@
 
 import os
 
+os.environ.setdefault("JAX_NUM_CPU_DEVICES", "2")  # the sharding tests need 2 devices on any machine
+
 import pi2jax  # noqa: F401  (sets XLA flags before JAX initialises)
 from pi2jax import _runtime
 

@@ -10,18 +10,30 @@ from pi2jax.tasks.phantom_viapoint import cost as viapoint_cost
 
 
 def run(task, updates, seed=0):
+    """Returns the final state, the evaluation of its theta, and costs[u] = cost of theta after u updates."""
     state, key = it.init(task), jax.random.PRNGKey(seed)
     costs = []
     for _ in range(updates):
         key, sub = jax.random.split(key)
         state, metrics = it.jit_iteration(task, state, sub)
-        costs.append(float(metrics.cost))
-    return state, metrics, costs
+        costs.append(float(metrics.cost))  # the noiseless roll-out of the theta this update started from
+    final = it.jit_evaluate(task, state.theta)
+    return state, final, [*costs, float(final.cost)]
+
+
+def test_metrics_evaluate_the_policy_the_update_started_from(phantom_task):
+    state, key = it.init(phantom_task), jax.random.PRNGKey(9)
+    state1, m1 = it.jit_iteration(phantom_task, state, key)
+    np.testing.assert_allclose(float(m1.cost), float(it.jit_evaluate(phantom_task, state.theta).cost), rtol=1e-5)
+    _, m2 = it.jit_iteration(phantom_task, state1, key)
+    np.testing.assert_allclose(float(m2.cost), float(it.jit_evaluate(phantom_task, state1.theta).cost), rtol=1e-5)
+    assert float(m2.cost) != float(m1.cost)
 
 
 def test_short_learning_run_lowers_the_cost(phantom_task):
     initial = float(it.jit_evaluate(phantom_task, phantom_task.theta0).cost)
-    state, metrics, costs = run(phantom_task, 10)
+    state, _, costs = run(phantom_task, 10)
+    np.testing.assert_allclose(costs[0], initial, rtol=1e-5)  # the evaluation rides in the batch
     assert costs[-1] < 0.5 * initial, (initial, costs)
     assert int(state.update) == 10
     assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree.leaves(state.theta))
@@ -95,7 +107,9 @@ def test_vmap_over_seeds_equals_loop(phantom_task):
         s, m = it.jit_iteration(phantom_task, state, keys[i])
         np.testing.assert_allclose(np.asarray(batched_metrics.cost[i]), np.asarray(m.cost), rtol=2e-4)
         for g in ("traj", "gain"):
-            np.testing.assert_allclose(np.asarray(batched_state.theta[g][i]), np.asarray(s.theta[g]), rtol=1e-4, atol=1e-3)
+            # float32 physics batched differently: |theta| ~ 200, so atol 1e-2 is a 5e-5 relative error
+            np.testing.assert_allclose(np.asarray(batched_state.theta[g][i]), np.asarray(s.theta[g]), rtol=1e-4, atol=1e-2)
+        assert not np.allclose(np.asarray(batched_state.theta["traj"][0]), np.asarray(batched_state.theta["traj"][1]), atol=1e-1)
 
 
 def test_scan_over_updates_equals_python_loop(phantom_task):
@@ -120,9 +134,9 @@ def test_experiment1_meets_the_papers_claims(phantom_task):
     from pi2jax.tasks.phantom_viapoint import summary
 
     initial = float(it.jit_evaluate(phantom_task, phantom_task.theta0).cost)
-    state, metrics, costs = run(phantom_task, 100, seed=0)
-    assert costs[19] <= 0.1 * initial, (costs[19], initial)  # after 20 updates
-    s = summary(jax.device_get(metrics.evaluation), phantom_task.hyper, phantom_task.spec.dmp.dt)
+    state, final, costs = run(phantom_task, 100, seed=0)
+    assert costs[20] <= 0.1 * initial, (costs[20], initial)  # after 20 updates
+    s = summary(jax.device_get(final), phantom_task.hyper, phantom_task.spec.dmp.dt)
     assert max(s[f"via_error_{j}"] for j in ("SR", "SFE", "EB")) < 0.02, s
     assert s["kp_after_1.6s_over_kmin"] <= 0.05, s
 
@@ -130,7 +144,7 @@ def test_experiment1_meets_the_papers_claims(phantom_task):
 def test_per_step_noise_runs_and_learns():
     task = make_task("phantom_viapoint", noise_per_step=True, n_elite=1)
     initial = float(it.jit_evaluate(task, task.theta0).cost)
-    state, metrics, costs = run(task, 4)
+    state, _, costs = run(task, 4)
     assert state.elite_samples["traj"].shape == (1, 1000, 3, 10)
     assert costs[-1] < initial and np.all(np.isfinite(costs))
 
@@ -165,8 +179,8 @@ def test_switch_is_flipped_within_a_few_updates():
     task = make_task("phantom_switch")
     initial = it.jit_evaluate(task, task.theta0)
     assert float(initial.components["switch"]) == 500.0
-    state, metrics, costs = run(task, 3)
-    assert float(metrics.components["switch"]) == 0.0 and costs[-1] < 50.0, costs
+    state, final, costs = run(task, 3)
+    assert float(final.components["switch"]) == 0.0 and costs[-1] < 50.0, costs
     # the learned gains stay inside their bounds
-    kp = np.asarray(metrics.evaluation.plan.kp)
+    kp = np.asarray(final.plan.kp)
     assert np.all(kp >= np.asarray(task.hyper.k_min) - 1e-6)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 
@@ -67,7 +69,13 @@ def start_state(m: mujoco.MjModel, wiring: Wiring, q0, qpos=None) -> tuple:
     """MJX model and data at rest with the controlled joints at q0 (D,), the others at ``qpos``
     (nq,; default the model's qpos0); kinematics and bias forces computed."""
     d = _data_at(m, wiring, q0, qpos)
-    return mjx.put_model(m), mjx.put_data(m, d)
+    return _uncommitted(mjx.put_model(m)), _uncommitted(mjx.put_data(m, d))
+
+
+def _uncommitted(tree):
+    """The same pytree with arrays not pinned to device 0 (``put_model`` commits them), so that a jit
+    with a multi-device mesh (pi2jax.sharding) can replicate them."""
+    return jax.tree.map(lambda x: jnp.asarray(np.asarray(x)) if isinstance(x, jax.Array) else x, tree)
 
 
 def critical_xi(m: mujoco.MjModel, wiring: Wiring, q0, qpos=None) -> np.ndarray:

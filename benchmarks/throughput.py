@@ -1,0 +1,305 @@
+"""Roll-out throughput of a PI² iteration on this machine, four ways, side by side in one process.
+
+    python -m benchmarks.throughput                  # all tasks, K in 4 8 16 64 256, 5 repetitions
+    python -m benchmarks.throughput --tasks phantom_viapoint --rollouts 4 64
+
+Methods (each simulates the K noisy roll-outs and the noiseless evaluation, K + 1 roll-outs of N steps):
+  pi2jax-mjx     one whole jit-compiled PI² iteration (sampling, roll-outs, costs, probability
+                 weighting, time-averaged update, evaluation), MJX physics, the roll-outs split over
+                 the CPU's cores as JAX devices (pi2jax.sharding)
+  pi2jax-mujoco  the same compiled iteration with the roll-outs in MuJoCo's C engine (--engine mujoco)
+  numpy-loop     the roll-outs only: the PD law in NumPy around MuJoCo's C mj_step, one Python call
+                 per step, one roll-out after the other (a typical hand-written implementation)
+  c-floor        the roll-outs only, in mujoco.rollout on all cores, the PD law folded into actuators
+                 (pi2jax.native_engine) and the controls precomputed: this machine's physics floor
+numpy-loop and c-floor get their plans (trajectories and gains) for free, pi2jax computes its own.
+
+The repetitions alternate the methods; one warm-up call of each is excluded; times are medians
+with min and max. Writes benchmarks/results/<host>-<date>.{json,md,png}; no persistent compilation
+cache, so compile times are cold.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import socket
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import pi2jax  # noqa: F401  (XLA flags and CPU devices before JAX starts)
+
+METHODS = ("pi2jax-mjx", "pi2jax-mujoco", "numpy-loop", "c-floor")
+TASK_NAMES = ("phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door")
+
+# The issue's targets: (task, K) -> minimum ratios of steps/s. "best" is the faster pi2jax engine.
+TARGETS = {
+    ("phantom_viapoint", 4): {"best/c-floor": 0.9, "mjx/c-floor": 0.8, "best/numpy-loop": 5},
+    ("phantom_viapoint", 64): {"best/c-floor": 0.9, "mjx/c-floor": 1.3, "best/numpy-loop": 8},
+    ("kuka_viapoint", 64): {"best/c-floor": 0.9, "mjx/c-floor": 1.3, "best/numpy-loop": 8},
+    ("phantom_switch", 64): {"best/c-floor": 0.9, "mjx/c-floor": 0.5, "best/numpy-loop": 5},
+    ("cbi_door", 64): {"best/c-floor": 0.9, "mjx/c-floor": 0.25, "best/numpy-loop": 3},
+}
+
+
+def _positive(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="python -m benchmarks.throughput", description=__doc__.splitlines()[0])
+    p.add_argument("--tasks", nargs="+", choices=TASK_NAMES, default=list(TASK_NAMES))
+    p.add_argument("--rollouts", nargs="+", type=_positive, default=[4, 8, 16, 64, 256], help="K values")
+    p.add_argument("--reps", type=_positive, default=5, help="timed repetitions per method (default 5)")
+    p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
+    p.add_argument("--no-plot", action="store_true")
+    return p
+
+
+def machine() -> dict:
+    import jax
+    import jaxlib
+    import mujoco
+
+    cpu = platform.processor()
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    from importlib.metadata import version
+
+    return {
+        "host": socket.gethostname(), "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+        "jax": jax.__version__, "jaxlib": jaxlib.__version__, "mujoco": mujoco.__version__,
+        "mujoco-mjx": version("mujoco-mjx"), "numpy": np.__version__,
+        "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""), "jax_devices": len(jax.devices()),
+    }
+
+
+def _peak_rss_reset() -> bool:
+    try:
+        Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current RSS (Linux)
+        return True
+    except OSError:
+        return False
+
+
+def _peak_rss_gb() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 2**20
+    return float("nan")
+
+
+# --- the four methods: each returns (compile seconds or None, a function that runs one iteration) ---
+
+def pi2jax_method(task, engine: str):
+    import jax
+
+    from pi2jax import iteration as it
+    from pi2jax.native_engine import use_engine
+    from pi2jax.sharding import rollout_mesh
+
+    task = use_engine(task, engine)
+    mesh = rollout_mesh(task.spec.n_rollouts + 1) if engine == "mjx" else None
+    state, key = it.init(task), jax.random.PRNGKey(0)
+    step = it.CompiledIteration(task, mesh, key)
+    state, _ = jax.block_until_ready(step(state, key))  # fills the elites: a steady-state iteration
+    keys = iter(jax.random.split(jax.random.PRNGKey(1), 1000))
+
+    def run():
+        jax.block_until_ready(step(state, next(keys)))
+
+    return step.compile_s, run
+
+
+def sample_plans(task, seed=0):
+    """K noisy parameter samples at the initial exploration noise and theta0 itself: their plans, float64 (K + 1, N, D)."""
+    import jax
+    import jax.numpy as jnp
+
+    from pi2jax import iteration as it
+
+    rng = np.random.default_rng(seed)
+    k = task.spec.n_rollouts
+    params = {}
+    for g, theta in task.theta0.items():
+        noise = rng.standard_normal((k, *theta.shape)) * np.sqrt(float(task.hyper.sigma2[g]))
+        params[g] = jnp.asarray(np.concatenate([np.asarray(theta) + noise, np.asarray(theta)[None]]), theta.dtype)
+    plans = jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(task, params)
+    return jax.tree.map(lambda x: np.asarray(x, float), plans)
+
+
+def numpy_loop_method(task, plans):
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(task.spec.model_file)
+    d = mujoco.MjData(m)
+    w = task.spec.wiring
+    qi, di, ai = list(w.qpos_idx), list(w.dof_idx), list(w.act_idx)
+    lim = np.asarray(task.hyper.tau_limit, float)
+    qpos0, qvel0 = np.asarray(task.data.qpos, float), np.asarray(task.data.qvel, float)
+    k1, n, dof = plans.q_d.shape
+
+    def run():
+        q_rec = np.empty((k1, n, dof))
+        for k in range(k1):
+            mujoco.mj_resetData(m, d)
+            d.qpos[:], d.qvel[:] = qpos0, qvel0
+            q_d, qd_d, kp, kd = plans.q_d[k], plans.qd_d[k], plans.kp[k], plans.kd[k]
+            for i in range(n):
+                q, qdot = d.qpos[qi], d.qvel[di]
+                q_rec[k, i] = q
+                d.ctrl[ai] = np.clip(-kp[i] * (q - q_d[i]) - kd[i] * (qdot - qd_d[i]), -lim, lim)
+                mujoco.mj_step(m, d)
+        return q_rec
+
+    return None, run
+
+
+def c_floor_method(task, plans):
+    from pi2jax.native_engine import NativeEngine, pd_actuator_model
+
+    native = pd_actuator_model(NativeEngine(task.spec.model_file, task.spec.wiring))
+    k1, n, _ = plans.q_d.shape
+    model = native.limit(np.asarray(task.hyper.tau_limit, float))
+    controls = native.controls(plans)
+    qpos = np.broadcast_to(np.asarray(task.data.qpos, float), (k1, model.nq))
+    qvel = np.broadcast_to(np.asarray(task.data.qvel, float), (k1, model.nv))
+    states = native.initial_states(qpos, qvel, np.zeros(k1))
+    warm = np.zeros((k1, model.nv))
+
+    def run():
+        return native.pool.rollout(model, native.datas, states, controls, nstep=n, initial_warmstart=warm)
+
+    return None, run
+
+
+# --- the measurement ---
+
+def measure(task_name: str, k: int, methods, reps: int, log) -> list[dict]:
+    from pi2jax.tasks import make_task
+
+    task = make_task(task_name, n_rollouts=k)
+    n = task.spec.dmp.n_steps
+    plans = None
+    runs, compiled = {}, {}
+    for method in methods:
+        if method.startswith("pi2jax"):
+            compiled[method], runs[method] = pi2jax_method(task, method.split("-")[1])
+        else:
+            plans = sample_plans(task) if plans is None else plans
+            compiled[method], runs[method] = (numpy_loop_method if method == "numpy-loop" else c_floor_method)(task, plans)
+        runs[method]()  # warm-up, excluded
+    times = {m: [] for m in methods}
+    for _ in range(reps):
+        for method in methods:  # alternating
+            t0 = time.perf_counter()
+            runs[method]()
+            times[method].append(time.perf_counter() - t0)
+    rss = {}
+    if k == 256 and _peak_rss_reset():
+        for method in methods:
+            _peak_rss_reset()
+            runs[method]()
+            rss[method] = _peak_rss_gb()
+    rows = []
+    for method in methods:
+        t = np.array(times[method])
+        med = float(np.median(t))
+        rows.append({"task": task_name, "method": method, "K": k, "N": n, "rollouts_per_iteration": k + 1,
+                     "compile_s": None if compiled[method] is None else round(compiled[method], 2),
+                     "ms_median": med * 1e3, "ms_min": float(t.min()) * 1e3, "ms_max": float(t.max()) * 1e3,
+                     "steps_per_s": (k + 1) * n / med, "peak_rss_gb": rss.get(method)})
+        log(f"  {task_name:16s} K={k:<4d} {method:14s} {med * 1e3:9.1f} ms  {(k + 1) * n / med / 1e3:8.0f} k steps/s"
+            + (f"  compile {compiled[method]:.1f} s" if compiled[method] is not None else ""))
+    return rows
+
+
+def add_ratios(rows: list[dict]) -> None:
+    by = {(r["task"], r["K"], r["method"]): r for r in rows}
+    for r in rows:
+        for ref in ("c-floor", "numpy-loop"):
+            other = by.get((r["task"], r["K"], ref))
+            r[f"ratio_to_{ref}"] = r["steps_per_s"] / other["steps_per_s"] if other else None
+
+
+def target_checks(rows: list[dict]) -> list[dict]:
+    by = {(r["task"], r["K"], r["method"]): r for r in rows}
+    checks = []
+    for (task, k), wanted in TARGETS.items():
+        got = {m: by.get((task, k, m)) for m in METHODS}
+        if not all(got.values()):
+            continue
+        sps = {m: got[m]["steps_per_s"] for m in METHODS}
+        best = max(sps["pi2jax-mjx"], sps["pi2jax-mujoco"])
+        measured = {"best/c-floor": best / sps["c-floor"], "mjx/c-floor": sps["pi2jax-mjx"] / sps["c-floor"],
+                    "best/numpy-loop": best / sps["numpy-loop"]}
+        for name, minimum in wanted.items():
+            checks.append({"task": task, "K": k, "ratio": name, "target": minimum, "measured": measured[name],
+                           "met": measured[name] >= minimum})
+    return checks
+
+
+def markdown(meta: dict, rows: list[dict], checks: list[dict]) -> str:
+    lines = [f"Throughput on {meta['cpu']} ({meta['cores']} cores), {meta['date']}; jax {meta['jax']}, jaxlib {meta['jaxlib']}, "
+             f"mujoco {meta['mujoco']}, mujoco-mjx {meta['mujoco-mjx']}; XLA_FLAGS `{meta['XLA_FLAGS']}`; "
+             f"{meta['jax_devices']} JAX CPU devices. Steps/s = (K + 1) N / median time per iteration.", "",
+             "| task | K | method | compile s | ms / iteration (min-max) | steps/s | vs c-floor | vs numpy-loop | peak RSS GB |",
+             "| --- | ---: | --- | ---: | --- | ---: | ---: | ---: | ---: |"]
+
+    def f(x, fmt):
+        return "" if x is None else format(x, fmt)
+
+    for r in rows:
+        lines.append(f"| {r['task']} | {r['K']} | {r['method']} | {f(r['compile_s'], '.1f')} | "
+                     f"{r['ms_median']:.1f} ({r['ms_min']:.1f}-{r['ms_max']:.1f}) | {r['steps_per_s']:,.0f} | "
+                     f"{f(r['ratio_to_c-floor'], '.2f')} | {f(r['ratio_to_numpy-loop'], '.1f')} | {f(r['peak_rss_gb'], '.2f')} |")
+    if checks:
+        lines += ["", "| task | K | ratio | target | measured | |", "| --- | ---: | --- | ---: | ---: | --- |"]
+        lines += [f"| {c['task']} | {c['K']} | {c['ratio']} | >= {c['target']} | {c['measured']:.2f} | {'met' if c['met'] else 'MISSED'} |"
+                  for c in checks]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    t_start = time.perf_counter()
+    meta = machine()
+    log = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    log(f"{meta['cpu']}, {meta['cores']} cores, {meta['jax_devices']} JAX devices; jax {meta['jax']}, "
+        f"mujoco {meta['mujoco']}, mujoco-mjx {meta['mujoco-mjx']}; XLA_FLAGS {meta['XLA_FLAGS']}")
+    rows = []
+    for task_name in args.tasks:
+        for k in args.rollouts:
+            rows += measure(task_name, k, args.methods, args.reps, log)
+    add_ratios(rows)
+    checks = target_checks(rows)
+    meta["wall_s"] = round(time.perf_counter() - t_start, 1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = args.out / f"{meta['host']}-{meta['date'][:10]}"
+    Path(f"{stem}.json").write_text(json.dumps({"machine": meta, "reps": args.reps, "results": rows, "targets": checks}, indent=2) + "\n")
+    table = markdown(meta, rows, checks)
+    Path(f"{stem}.md").write_text(table)
+    if not args.no_plot:
+        from pi2jax import plots
+
+        plots.throughput(rows, f"{stem}.png", title=f"{meta['cpu']}, {meta['cores']} cores")
+    print(table)
+    log(f"wrote {stem}.json, .md{'' if args.no_plot else ', .png'} in {meta['wall_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,48 @@
+"""The K roll-outs split over local CPU devices (conftest asks JAX for 2) give the unsharded result."""
+
+import jax
+import numpy as np
+import pytest
+
+from pi2jax import iteration as it
+from pi2jax.sharding import rollout_mesh
+from pi2jax.tasks import make_task
+
+
+def test_two_cpu_devices_are_there():
+    assert jax.device_count() >= 2  # conftest sets JAX_NUM_CPU_DEVICES=2 before JAX starts
+
+
+@pytest.mark.parametrize("n_rollouts", [3, 4])  # K + 1 = 4 divides over 2 devices, 5 needs padding
+def test_sharded_iteration_equals_unsharded(n_rollouts):
+    task = make_task("phantom_viapoint", n_rollouts=n_rollouts, n_elite=1)
+    mesh = rollout_mesh(n_rollouts + 1)
+    assert mesh is not None and mesh.size == 2
+    state, key = it.init(task), jax.random.PRNGKey(7)
+    results = []
+    for m in (None, mesh):
+        s, key_m = state, key
+        for _ in range(2):
+            key_m, sub = jax.random.split(key_m)
+            s, metrics = it.jit_iteration(task, s, sub, mesh=m)
+        results.append(jax.device_get((s, metrics)))
+    (s0, m0), (s1, m1) = results
+    for g in ("traj", "gain"):
+        np.testing.assert_allclose(s1.theta[g], s0.theta[g], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(m1.rollout_costs, m0.rollout_costs, rtol=1e-5)
+    np.testing.assert_allclose(m1.cost, m0.cost, rtol=1e-5)
+
+
+def test_compiled_iteration_equals_jit_iteration(phantom_task):
+    state, key = it.init(phantom_task), jax.random.PRNGKey(3)
+    step = it.CompiledIteration(phantom_task, rollout_mesh(phantom_task.spec.n_rollouts + 1), key)
+    assert step.compile_s > 0
+    s1, m1 = step(state, key)
+    s0, m0 = it.jit_iteration(phantom_task, state, key)
+    np.testing.assert_allclose(np.asarray(m1.rollout_costs), np.asarray(m0.rollout_costs), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(s1.theta["traj"]), np.asarray(s0.theta["traj"]), rtol=1e-5, atol=1e-5)
+
+
+def test_one_device_means_no_mesh():
+    assert rollout_mesh(1) is None
+    assert rollout_mesh(devices=jax.devices()[:1]) is None

@@ -1,0 +1,40 @@
+"""The benchmark's baselines simulate the same roll-outs as pi2jax, and the script writes its files."""
+
+import json
+
+import jax
+import mujoco
+import numpy as np
+
+from benchmarks import throughput
+from pi2jax.rollout import rollout
+
+
+def test_numpy_loop_and_c_floor_run_the_same_rollouts_as_mjx(phantom_task):
+    task = phantom_task.replace(spec=phantom_task.spec.replace(n_rollouts=2))
+    plans = throughput.sample_plans(task)
+    assert plans.q_d.shape == (3, 1000, 3)
+    q_numpy = throughput.numpy_loop_method(task, plans)[1]()
+    state, _ = throughput.c_floor_method(task, plans)[1]()
+    adr = mujoco.mj_stateSize(mujoco.MjModel.from_xml_path(task.spec.model_file), mujoco.mjtState.mjSTATE_TIME)
+    q_floor = np.concatenate([np.asarray(task.data.qpos)[None, None].repeat(3, 0), state[:, :-1, adr:adr + 3]], axis=1)
+    np.testing.assert_allclose(q_floor, q_numpy, atol=1e-9)
+    f32 = jax.tree.map(lambda x: np.asarray(x, np.float32), plans)
+    rec = jax.jit(jax.vmap(rollout, in_axes=(None, None, 0, None, None)), static_argnums=3)(
+        task.model, task.data, f32, task.spec.wiring, task.hyper.tau_limit)
+    np.testing.assert_allclose(np.asarray(rec.q), q_numpy, atol=2e-4)
+    assert np.max(np.abs(q_numpy[0] - q_numpy[1])) > 1e-3  # the samples differ
+
+
+def test_benchmark_writes_json_markdown_and_plot(tmp_path):
+    assert throughput.main(["--tasks", "phantom_viapoint", "--rollouts", "2", "--reps", "1",
+                            "--methods", "numpy-loop", "c-floor", "--out", str(tmp_path)]) == 0
+    (js,) = tmp_path.glob("*.json")
+    data = json.loads(js.read_text())
+    assert {"cpu", "cores", "jax", "jaxlib", "mujoco", "mujoco-mjx", "XLA_FLAGS"} <= set(data["machine"])
+    rows = data["results"]
+    assert {r["method"] for r in rows} == {"numpy-loop", "c-floor"}
+    floor = next(r for r in rows if r["method"] == "c-floor")
+    assert floor["ratio_to_c-floor"] == 1.0 and floor["steps_per_s"] > 0
+    assert "| phantom_viapoint | 2 | c-floor |" in js.with_suffix(".md").read_text()
+    assert js.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
