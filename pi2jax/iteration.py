@@ -239,15 +239,25 @@ class CompiledIteration:
 
     def __init__(self, task: Task, mesh: jax.sharding.Mesh | None = None, key: jax.Array | None = None):
         leaves, treedef = jax.tree.flatten(task)
-        self.task, self._leaves = task, leaves
 
         def run(leaves, state, key):
             return iteration(jax.tree.unflatten(treedef, leaves), state, key, mesh)
 
+        # With a mesh, every input and output is replicated over it: only the roll-outs inside are
+        # split. (Left free, XLA may shard the elites, and a state returned by one call would not
+        # match the next call of this ahead-of-time compiled function.)
+        shardings = {} if mesh is None else dict(in_shardings=self._replicated(mesh), out_shardings=self._replicated(mesh))
+        if mesh is not None:
+            leaves = jax.device_put(leaves, self._replicated(mesh))
+        self.task, self._leaves = task, leaves
         key = jax.random.PRNGKey(0) if key is None else key
         t0 = time.perf_counter()
-        self._compiled = jax.jit(run).lower(leaves, init(task), key).compile()
+        self._compiled = jax.jit(run, **shardings).lower(leaves, init(task), key).compile()
         self.compile_s = time.perf_counter() - t0
+
+    @staticmethod
+    def _replicated(mesh):
+        return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
 
     def __call__(self, state: PI2State, key: jax.Array) -> tuple[PI2State, Metrics]:
         return self._compiled(self._leaves, state, key)

@@ -43,6 +43,17 @@ def test_compiled_iteration_equals_jit_iteration(phantom_task):
     np.testing.assert_allclose(np.asarray(s1.theta["traj"]), np.asarray(s0.theta["traj"]), rtol=1e-5, atol=1e-5)
 
 
+def test_compiled_iteration_takes_back_its_own_state_with_elites():
+    """The state a sharded call returns (elites included) is the next call's input."""
+    task = make_task("phantom_viapoint", n_rollouts=3, n_elite=2)
+    step = it.CompiledIteration(task, rollout_mesh(4))
+    state, key = it.init(task), jax.random.PRNGKey(0)
+    for _ in range(3):
+        key, sub = jax.random.split(key)
+        state, metrics = step(state, sub)
+    assert int(state.update) == 3 and np.all(np.asarray(state.elite_valid))
+
+
 def test_one_device_means_no_mesh():
     assert rollout_mesh(1) is None
     assert rollout_mesh(devices=jax.devices()[:1]) is None
