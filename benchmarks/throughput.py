@@ -12,10 +12,13 @@ Methods (each simulates the K noisy roll-outs and the noiseless evaluation, K + 
                  per step, one roll-out after the other (a typical hand-written implementation)
   c-floor        the roll-outs only, in mujoco.rollout on all cores, the PD law folded into actuators
                  (pi2jax.native_engine) and the controls precomputed: this machine's physics floor
-numpy-loop and c-floor get their plans (trajectories and gains) for free, pi2jax computes its own.
+All four simulate the same roll-outs: those of one iteration from the same state (one update after the
+initial one, so elites are filled) with the same key, at every repetition. numpy-loop and c-floor get
+their plans (trajectories and gains) for free; pi2jax computes its own inside the iteration.
 
-The repetitions alternate the methods; one warm-up call of each is excluded; times are medians
-with min and max. Writes benchmarks/results/<host>-<date>.{json,md,png}; no persistent compilation
+The repetitions alternate the methods, with 50 ms of idle time before each timed call (so that one
+method's spinning worker threads do not slow the next); one warm-up call of each is excluded; times are
+medians with min and max. Writes benchmarks/results/<host>-<date>.{json,md,png}; no persistent compilation
 cache, so compile times are cold.
 """
 
@@ -63,7 +66,33 @@ def parser():
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     p.add_argument("--no-plot", action="store_true")
+    p.add_argument("--peak-rss", action="store_true",
+                   help="instead: peak RSS of one fresh process per task and engine running pi2jax iterations at the largest K")
     return p
+
+
+_RSS_CHILD = """
+import sys, jax, pi2jax
+from benchmarks.throughput import pi2jax_method, _peak_rss_gb
+from pi2jax.tasks import make_task
+_, run, _ = pi2jax_method(make_task(sys.argv[1], n_rollouts=int(sys.argv[2])), sys.argv[3])
+run(); run()
+print(_peak_rss_gb())
+"""
+
+
+def peak_rss(tasks, k: int) -> int:
+    """Each task and engine in a fresh process (imports, task, compile and two iterations): its peak RSS."""
+    import subprocess
+
+    print("| task | K | engine | peak RSS GB (fresh process) |\n| --- | ---: | --- | ---: |")
+    for name in tasks:
+        for engine in ("mjx", "mujoco"):
+            r = subprocess.run([sys.executable, "-c", _RSS_CHILD, name, str(k), engine], capture_output=True, text=True,
+                               cwd=Path(__file__).parent.parent)
+            value = r.stdout.strip().splitlines()[-1] if r.returncode == 0 else f"failed: {r.stderr.strip().splitlines()[-1]}"
+            print(f"| {name} | {k} | {engine} | {value} |", flush=True)
+    return 0
 
 
 def machine() -> dict:
@@ -104,7 +133,9 @@ def _peak_rss_gb() -> float:
 
 # --- the four methods: each returns (compile seconds or None, a function that runs one iteration) ---
 
-def pi2jax_method(task, engine: str):
+def pi2jax_method(task, engine: str, state=None, key=None):
+    """One compiled iteration of ``task`` on ``engine``, timed from ``state`` with ``key`` every time (the
+    same roll-outs at each repetition; default: one update from the initial state, so elites are filled)."""
     import jax
 
     from pi2jax import iteration as it
@@ -113,31 +144,30 @@ def pi2jax_method(task, engine: str):
 
     task = use_engine(task, engine)
     mesh = rollout_mesh(task.spec.n_rollouts + 1) if engine == "mjx" else None
-    state, key = it.init(task), jax.random.PRNGKey(0)
+    key = jax.random.PRNGKey(1) if key is None else key
     step = it.CompiledIteration(task, mesh, key)
-    state, _ = jax.block_until_ready(step(state, key))  # fills the elites: a steady-state iteration
-    keys = iter(jax.random.split(jax.random.PRNGKey(1), 1000))
+    if state is None:
+        state, _ = jax.block_until_ready(step(it.init(task), jax.random.PRNGKey(0)))
+    elif mesh is None:  # a state replicated over another method's mesh would be copied to one device at every call
+        state = jax.device_put(state, jax.devices()[0])
 
     def run():
-        jax.block_until_ready(step(state, next(keys)))
+        jax.block_until_ready(step(state, key))
 
-    return step.compile_s, run
+    return step.compile_s, run, state
 
 
-def sample_plans(task, seed=0):
-    """K noisy parameter samples at the initial exploration noise and theta0 itself: their plans, float64 (K + 1, N, D)."""
+def sample_plans(task, state=None, key=None):
+    """The plans (float64, (K + 1, N, D)) of the roll-outs one iteration simulates from ``state`` with ``key``
+    (:func:`pi2jax.iteration.rollout_samples`; default: the initial state)."""
     import jax
-    import jax.numpy as jnp
 
     from pi2jax import iteration as it
 
-    rng = np.random.default_rng(seed)
-    k = task.spec.n_rollouts
-    params = {}
-    for g, theta in task.theta0.items():
-        noise = rng.standard_normal((k, *theta.shape)) * np.sqrt(float(task.hyper.sigma2[g]))
-        params[g] = jnp.asarray(np.concatenate([np.asarray(theta) + noise, np.asarray(theta)[None]]), theta.dtype)
-    plans = jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(task, params)
+    state = it.init(task) if state is None else state
+    key = jax.random.PRNGKey(1) if key is None else key
+    rows = it.rollout_samples(task, state, key)
+    plans = jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(task, rows)
     return jax.tree.map(lambda x: np.asarray(x, float), plans)
 
 
@@ -191,20 +221,24 @@ def c_floor_method(task, plans):
 def measure(task_name: str, k: int, methods, reps: int, log) -> list[dict]:
     from pi2jax.tasks import make_task
 
+    import jax
+
     task = make_task(task_name, n_rollouts=k)
     n = task.spec.dmp.n_steps
-    plans = None
+    key = jax.random.PRNGKey(1)
+    state = None  # every method simulates the same roll-outs: those of one iteration from this state and key
     runs, compiled = {}, {}
-    for method in methods:
+    for method in sorted(methods, key=METHODS.index):  # pi2jax first: it makes the steady state
         if method.startswith("pi2jax"):
-            compiled[method], runs[method] = pi2jax_method(task, method.split("-")[1])
+            compiled[method], runs[method], state = pi2jax_method(task, method.split("-")[1], state, key)
         else:
-            plans = sample_plans(task) if plans is None else plans
+            plans = sample_plans(task, state, key)
             compiled[method], runs[method] = (numpy_loop_method if method == "numpy-loop" else c_floor_method)(task, plans)
         runs[method]()  # warm-up, excluded
     times = {m: [] for m in methods}
     for _ in range(reps):
         for method in methods:  # alternating
+            time.sleep(0.05)  # let the previous method's worker threads go idle (XLA's spin before sleeping)
             t0 = time.perf_counter()
             runs[method]()
             times[method].append(time.perf_counter() - t0)
@@ -275,6 +309,8 @@ def markdown(meta: dict, rows: list[dict], checks: list[dict]) -> str:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
+    if args.peak_rss:
+        return peak_rss(args.tasks, max(args.rollouts))
     t_start = time.perf_counter()
     meta = machine()
     log = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731

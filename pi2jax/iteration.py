@@ -143,6 +143,20 @@ def noise_variance(task: Task, update: jax.Array) -> dict:
     return {g: task.hyper.sigma2[g] * task.hyper.gamma ** update.astype(task.hyper.gamma.dtype) for g in GROUPS}
 
 
+def rollout_samples(task: Task, state: PI2State, key: jax.Array) -> dict:
+    """The parameters :func:`iteration` simulates for this key: K noisy samples theta + eps,
+    eps ~ N(0, sigma^2 gamma^n) per group, and theta itself as row K + 1 (the evaluation).
+    Returns {group: (K + 1, [N,] D, B)}."""
+    variance = noise_variance(task, state.update)
+    keys = dict(zip(GROUPS, jax.random.split(key, len(GROUPS))))
+    rows = {}
+    for g in GROUPS:
+        eps = jnp.sqrt(variance[g]) * jax.random.normal(keys[g], _sample_shape(task, task.spec.n_rollouts, g), state.theta[g].dtype)
+        theta = jnp.broadcast_to(state.theta[g], eps.shape[1:])[None]
+        rows[g] = jnp.concatenate([state.theta[g] + eps, theta])
+    return rows
+
+
 def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Mesh | None = None) -> tuple[PI2State, Metrics]:
     """One PI² update (Table 1) with elite reuse and one evaluation roll-out. Pure; jit it.
 
@@ -151,18 +165,8 @@ def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Me
     spec = task.spec
     n_new = spec.n_rollouts
     variance = noise_variance(task, state.update)
-    keys = dict(zip(GROUPS, jax.random.split(key, len(GROUPS))))
-    samples_new = {
-        g: state.theta[g]
-        + jnp.sqrt(variance[g]) * jax.random.normal(keys[g], _sample_shape(task, n_new, g), state.theta[g].dtype)
-        for g in GROUPS
-    }
-
-    # The K noisy roll-outs and, as row K, the noiseless one of theta: one batch, one physics scan.
-    def as_sample(x, like):
-        return jnp.broadcast_to(x, like.shape[1:])[None]
-
-    rows = {g: jnp.concatenate([samples_new[g], as_sample(state.theta[g], samples_new[g])]) for g in GROUPS}
+    # The K noisy roll-outs and, as row K + 1, the noiseless one of theta: one batch, one physics scan.
+    rows = rollout_samples(task, state, key)
     batch = jax.vmap(simulate, in_axes=(None, 0))
     if mesh is not None and task.spec.engine == "mjx":  # the native engine threads by itself
         batch = shard_rollouts(batch, mesh)
@@ -174,7 +178,7 @@ def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Me
     q_new, phi_new = _totals(step, terminal)
 
     # New roll-outs first, then the elites of the previous update.
-    samples = {g: jnp.concatenate([samples_new[g], state.elite_samples[g]]) for g in GROUPS}
+    samples = {g: jnp.concatenate([rows[g][:n_new], state.elite_samples[g]]) for g in GROUPS}
     q = jnp.concatenate([q_new, state.elite_state_costs])
     phi = jnp.concatenate([phi_new, state.elite_terminal_costs])
     finite = jnp.all(jnp.isfinite(q), axis=1) & jnp.isfinite(phi)
@@ -233,7 +237,9 @@ class CompiledIteration:
     """``step(state, key) -> (state, metrics)``: :func:`iteration` for one task, compiled once.
 
     The task's arrays (an ``mjx.Model`` has some 200) are flattened once here, so a call does not walk
-    the model's pytree in Python (about 1 ms per call, a tenth of an iteration at small K).
+    the model's pytree in Python (about 1 ms per call, a tenth of an iteration at small K), and calls
+    go through jit's C++ dispatch (an ahead-of-time ``Compiled`` object checks each of the ~240
+    arguments in Python, another 1-2 ms).
     compile_s: seconds spent tracing, lowering and compiling (less with the persistent cache).
     """
 
@@ -252,7 +258,8 @@ class CompiledIteration:
         self.task, self._leaves = task, leaves
         key = jax.random.PRNGKey(0) if key is None else key
         t0 = time.perf_counter()
-        self._compiled = jax.jit(run, **shardings).lower(leaves, init(task), key).compile()
+        self._jit = jax.jit(run, **shardings)
+        self._jit.lower(leaves, init(task), key).compile()  # timed here; the jit's first call reuses it
         self.compile_s = time.perf_counter() - t0
 
     @staticmethod
@@ -260,5 +267,5 @@ class CompiledIteration:
         return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
 
     def __call__(self, state: PI2State, key: jax.Array) -> tuple[PI2State, Metrics]:
-        return self._compiled(self._leaves, state, key)
+        return self._jit(self._leaves, state, key)  # jit's C++ dispatch: faster than calling the AOT object
 jit_evaluate = jax.jit(evaluate)

@@ -184,3 +184,13 @@ def test_switch_is_flipped_within_a_few_updates():
     # the learned gains stay inside their bounds
     kp = np.asarray(final.plan.kp)
     assert np.all(kp >= np.asarray(task.hyper.k_min) - 1e-6)
+
+
+def test_rollout_samples_are_what_the_iteration_simulates(phantom_task):
+    state, key = it.init(phantom_task), jax.random.PRNGKey(5)
+    rows = it.rollout_samples(phantom_task, state, key)
+    assert rows["traj"].shape == (phantom_task.spec.n_rollouts + 1, 3, 10)
+    _, m = it.jit_iteration(phantom_task, state, key)
+    costs = np.asarray(jax.jit(jax.vmap(it.evaluate, in_axes=(None, 0)))(phantom_task, rows).cost)
+    np.testing.assert_allclose(costs[:-1], np.asarray(m.rollout_costs), rtol=1e-4)  # R = 0: S(t_0) is the total cost
+    np.testing.assert_allclose(costs[-1], float(m.cost), rtol=1e-5)
