@@ -250,16 +250,16 @@ class CompiledIteration:
             return iteration(jax.tree.unflatten(treedef, leaves), state, key, mesh)
 
         # With a mesh, every input and output is replicated over it: only the roll-outs inside are
-        # split. (Left free, XLA may shard the elites, and a state returned by one call would not
-        # match the next call of this ahead-of-time compiled function.)
+        # split. (Left free, XLA may shard the elites, and the state one call returns would not be the
+        # next call's input.) Inputs are placed before each call, so that an uncommitted first state and
+        # the committed states returned later hit the same compiled function.
+        self._place = (lambda x: x) if mesh is None else (lambda x: jax.device_put(x, self._replicated(mesh)))
         shardings = {} if mesh is None else dict(in_shardings=self._replicated(mesh), out_shardings=self._replicated(mesh))
-        if mesh is not None:
-            leaves = jax.device_put(leaves, self._replicated(mesh))
-        self.task, self._leaves = task, leaves
+        self.task, self._leaves = task, self._place(leaves)
         key = jax.random.PRNGKey(0) if key is None else key
         t0 = time.perf_counter()
         self._jit = jax.jit(run, **shardings)
-        self._jit.lower(leaves, init(task), key).compile()  # timed here; the jit's first call reuses it
+        self._jit.lower(self._leaves, self._place(init(task)), self._place(key)).compile()  # the jit's first call reuses it
         self.compile_s = time.perf_counter() - t0
 
     @staticmethod
@@ -267,5 +267,5 @@ class CompiledIteration:
         return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
 
     def __call__(self, state: PI2State, key: jax.Array) -> tuple[PI2State, Metrics]:
-        return self._jit(self._leaves, state, key)  # jit's C++ dispatch: faster than calling the AOT object
+        return self._jit(self._leaves, self._place(state), self._place(key))  # jit's C++ dispatch: faster than the AOT object
 jit_evaluate = jax.jit(evaluate)

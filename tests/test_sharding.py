@@ -52,6 +52,7 @@ def test_compiled_iteration_takes_back_its_own_state_with_elites():
         key, sub = jax.random.split(key)
         state, metrics = step(state, sub)
     assert int(state.update) == 3 and np.all(np.asarray(state.elite_valid))
+    assert step._jit._cache_size() == 1  # the first (uncommitted) state and the returned ones: one compilation
 
 
 def test_one_device_means_no_mesh():
