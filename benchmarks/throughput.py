@@ -90,7 +90,7 @@ def peak_rss(tasks, k: int) -> int:
         for engine in ("mjx", "mujoco"):
             r = subprocess.run([sys.executable, "-c", _RSS_CHILD, name, str(k), engine], capture_output=True, text=True,
                                cwd=Path(__file__).parent.parent)
-            value = r.stdout.strip().splitlines()[-1] if r.returncode == 0 else f"failed: {r.stderr.strip().splitlines()[-1]}"
+            value = f"{float(r.stdout.strip().splitlines()[-1]):.2f}" if r.returncode == 0 else f"failed: {r.stderr.strip().splitlines()[-1]}"
             print(f"| {name} | {k} | {engine} | {value} |", flush=True)
     return 0
 
