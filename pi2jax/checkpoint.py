@@ -1,0 +1,57 @@
+"""Checkpoints of a training run: the whole learner state, written atomically (temporary file, then rename).
+
+A checkpoint holds what the next call of the iteration needs and what the run has produced so far:
+the PI² state (theta, update count, elite roll-outs), the PRNG key, the index of the next call, the
+failed-roll-out count of the last update, the history rows and the snapshots for the figures, and the
+run's configuration (so that a resume with another task or setting is refused).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+FILE = "checkpoint.npz"
+_STATE = ("update", "elite_state_costs", "elite_terminal_costs", "elite_valid")
+
+
+def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed: int, rows: list, snapshots: dict) -> Path:
+    """Write ``directory/checkpoint.npz`` atomically. state: a PI2State (NumPy or JAX arrays);
+    snapshots: {update: {"q", "q_d", "kp", "sites"}} (arrays)."""
+    arrays = {f"theta_{g}": np.asarray(v) for g, v in state.theta.items()}
+    arrays |= {f"elite_samples_{g}": np.asarray(v) for g, v in state.elite_samples.items()}
+    arrays |= {name: np.asarray(getattr(state, name)) for name in _STATE}
+    arrays |= {f"snap_{u}_{k}": np.asarray(v) for u, snap in snapshots.items() for k, v in snap.items()}
+    meta = {"config": config, "next_call": int(next_call), "n_failed": int(n_failed), "rows": rows,
+            "snapshots": sorted(int(u) for u in snapshots)}
+    path = Path(directory) / FILE
+    tmp = path.with_suffix(".npz.tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, key=np.asarray(key), meta=np.array(json.dumps(meta)), **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)  # atomic on POSIX: a reader sees the old checkpoint or the new one, never half
+    return path
+
+
+def load(directory: Path) -> dict:
+    """Read ``directory/checkpoint.npz``: {"config", "next_call", "n_failed", "rows", "snapshots", "key",
+    "state": {field: array or {group: array}}}. Raises ValueError (one line) when it is missing or unreadable."""
+    path = Path(directory) / FILE
+    if not path.is_file():
+        raise ValueError(f"{directory} holds no checkpoint ({FILE})")
+    try:
+        with np.load(path) as z:
+            data = {k: z[k] for k in z.files}
+        meta = json.loads(str(data.pop("meta")))
+    except Exception as err:  # a damaged file: say which, in one line
+        raise ValueError(f"cannot read {path}: {type(err).__name__}") from None
+    groups = sorted(k[len("theta_"):] for k in data if k.startswith("theta_"))
+    state = {"theta": {g: data[f"theta_{g}"] for g in groups},
+             "elite_samples": {g: data[f"elite_samples_{g}"] for g in groups}}
+    state |= {name: data[name] for name in _STATE}
+    snapshots = {u: {k: data[f"snap_{u}_{k}"] for k in ("q", "q_d", "kp", "sites")} for u in meta["snapshots"]}
+    return {**meta, "snapshots": snapshots, "key": data["key"], "state": state}
