@@ -19,6 +19,38 @@ def _f32(x):
     return jnp.asarray(x, jnp.float32)
 
 
+def _check_numbers(name, *, sigma2_traj, sigma2_gain, gamma, dt, h, n_rollouts, n_elite, k_min, k_max, initial_gains, cost):
+    """One-line ValueErrors for numbers that would make PI² meaningless or silently NaN."""
+    def bad(msg):
+        raise ValueError(f"{name}: {msg}")
+
+    for label, v in (("sigma2_traj", sigma2_traj), ("sigma2_gain", sigma2_gain)):
+        if not (np.isfinite(v) and v >= 0):
+            bad(f"exploration variance {label} must be finite and >= 0, got {v}")
+    if not sigma2_traj > 0 and not sigma2_gain > 0:
+        bad("at least one exploration variance must be > 0")
+    if not (np.isfinite(gamma) and 0 < gamma <= 1):
+        bad(f"noise decay gamma must be in (0, 1], got {gamma}")
+    if not (np.isfinite(dt) and dt > 0):
+        bad(f"control period dt must be > 0, got {dt}")
+    if not (np.isfinite(h) and h > 0):
+        bad(f"temperature h must be > 0, got {h}")
+    if n_rollouts < 2:
+        bad(f"n_rollouts must be >= 2, got {n_rollouts}")
+    if n_elite < 0:
+        bad(f"n_elite must be >= 0, got {n_elite}")
+    lo, hi, k0 = (np.asarray(x, float) for x in (k_min, k_max, initial_gains))
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo >= 0) and np.all(lo <= hi)):
+        bad(f"gain range needs 0 <= K_min <= K_max (finite), got K_min {lo.tolist()}, K_max {hi.tolist()}")
+    if not np.all(np.isfinite(k0)):
+        bad("initial gains must be finite")
+    for key, v in cost.items():
+        if not np.all(np.isfinite(np.asarray(v, float))):
+            bad(f"cost parameter {key!r} must be finite")
+        if key.startswith("w_") and np.any(np.asarray(v, float) < 0):
+            bad(f"cost weight {key!r} must be >= 0")
+
+
 def make(
     *,
     name: str,
@@ -53,6 +85,8 @@ def make(
     () or (D,) [Nm/rad]. xi is the per-joint critical damping of the model at demo[0]. cost: the
     cost function's parameters (values become float32 arrays unless they are integer arrays).
     """
+    _check_numbers(name, sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain, gamma=gamma, dt=dt, h=h,
+                   n_rollouts=n_rollouts, n_elite=n_elite, k_min=k_min, k_max=k_max, initial_gains=initial_gains, cost=cost)
     demo = np.asarray(demo, float)
     n, d = demo.shape
     if d != len(joints):
