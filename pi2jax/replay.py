@@ -1,0 +1,133 @@
+"""``python -m pi2jax.replay --policy DIR/policy.npz``: run a learned policy in MuJoCo's C engine.
+
+The time-indexed q_d, qd_d, K_P, K_D of ``policy.npz`` drive the PD law of Eq. 20 around ``mujoco.mj_step``
+(float64), one step at a time in NumPy, with no JAX in the loop: what a robot's controller would do. The
+task's own cost function then scores the recorded motion, and the result is set beside the MJX evaluation
+cost in the run's ``summary.json``: a sim-to-sim check that what MJX learned is not an artefact of MJX.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pi2jax.tasks import TASKS
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m pi2jax.replay", description=__doc__.splitlines()[0].strip("`"))
+    p.add_argument("--policy", type=Path, required=True, help="a policy.npz written by python -m pi2jax.train")
+    p.add_argument("--task", default=None, help="the task (default: the one recorded in the policy)")
+    return p
+
+
+def simulate(task, q_d, qd_d, kp, kd) -> dict:
+    """The PD law of Eq. 20 around mj_step from the task's start state. Arrays (N, D) float64.
+    Returns the record {q, qdot, qpos, qvel, sites, torque} with the conventions of pi2jax.rollout.Record."""
+    import mujoco
+
+    spec = task.spec
+    w = spec.wiring
+    m = mujoco.MjModel.from_xml_path(spec.model_file)
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = np.asarray(task.data.qpos, float), np.asarray(task.data.qvel, float)
+    mujoco.mj_forward(m, d)
+    qi, di, ai, si = list(w.qpos_idx), list(w.dof_idx), list(w.act_idx), list(w.site_ids)
+    lim = np.asarray(task.hyper.tau_limit, float)
+    n = q_d.shape[0]
+    rec = {"q": np.empty((n, len(qi))), "qdot": np.empty((n, len(qi))), "qpos": np.empty((n, m.nq)),
+           "qvel": np.empty((n, m.nv)), "sites": np.empty((n, len(si), 3)), "torque": np.empty((n, len(qi)))}
+    for i in range(n):
+        q, qdot = d.qpos[qi], d.qvel[di]
+        ff = (d.qfrc_bias - d.qfrc_gravcomp)[di] if w.feedforward == "bias" else 0.0
+        tau = np.clip(-kp[i] * (q - q_d[i]) - kd[i] * (qdot - qd_d[i]) + ff, -lim, lim)
+        rec["q"][i], rec["qdot"][i], rec["qpos"][i], rec["qvel"][i], rec["torque"][i] = q, qdot, d.qpos, d.qvel, tau
+        d.ctrl[ai] = tau
+        for _ in range(w.n_substeps):
+            mujoco.mj_step(m, d)
+        rec["sites"][i] = d.site_xpos[si]  # the step's forward pass: the kinematics of the state at t_i
+    return rec
+
+
+def score(task, rec: dict, plan) -> tuple[float, dict, dict]:
+    """The task's cost function and success summary on a NumPy record: (cost, components, summary)."""
+    import jax.numpy as jnp
+
+    from pi2jax.iteration import Evaluation
+    from pi2jax.rollout import Plan, Record
+
+    spec = task.spec
+    record = Record(**{k: jnp.asarray(v, jnp.float32) for k, v in rec.items()})
+    step, terminal = spec.cost_fn(record, plan, task.hyper.cost, spec.dmp.dt)
+    components = {k: float(np.sum(np.asarray(v))) for k, v in step.items()} | {k: float(v) for k, v in terminal.items()}
+    cost = float(sum(components.values()))
+    ev = Evaluation(cost, components, Plan(*(np.asarray(x) for x in plan)), Record(**rec))
+    summary = spec.summary_fn(ev, task.hyper, spec.dmp.dt) if spec.summary_fn is not None else {}
+    return cost, components, summary
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+
+    def error(message):
+        print(f"python -m pi2jax.replay: error: {message}", file=sys.stderr)
+        return 2
+
+    try:
+        policy = dict(np.load(args.policy))
+    except (OSError, ValueError) as err:
+        return error(f"cannot read --policy {args.policy}: {str(err).splitlines()[0] if str(err) else type(err).__name__}")
+    needed = ("task", "joint_names", "dt", "q_d", "qd_d", "kp", "kd", "model_sha256")
+    if any(k not in policy for k in needed):
+        return error(f"{args.policy} is not a pi2jax policy (it lacks {', '.join(k for k in needed if k not in policy)})")
+    name = args.task or str(policy["task"])
+    if name not in TASKS:
+        return error(f"unknown task {name!r}; known tasks: {', '.join(sorted(TASKS))}")
+    if name != str(policy["task"]):
+        return error(f"{args.policy} was learned on task {str(policy['task'])!r}, not {name!r}")
+
+    import jax.numpy as jnp
+
+    from pi2jax.rollout import Plan
+    from pi2jax.tasks import make_task
+
+    task = make_task(name)
+    spec = task.spec
+    if list(policy["joint_names"]) != list(spec.joint_names) or abs(float(policy["dt"]) - spec.dmp.dt) > 1e-12:
+        return error(f"{args.policy} does not match task {name}: joints or control period differ")
+    if policy["q_d"].shape != (spec.dmp.n_steps, spec.dmp.n_dofs):
+        return error(f"{args.policy} has q_d of shape {policy['q_d'].shape}, task {name} needs {(spec.dmp.n_steps, spec.dmp.n_dofs)}")
+    sha = hashlib.sha256(Path(spec.model_file).read_bytes()).hexdigest()
+    if str(policy["model_sha256"]) not in ("", sha):
+        return error(f"{args.policy} was learned on another version of {Path(spec.model_file).name} (SHA-256 differs)")
+    arrays = [np.asarray(policy[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
+    if not all(np.all(np.isfinite(a)) for a in arrays):
+        return error(f"{args.policy} holds non-finite values")
+
+    rec = simulate(task, *arrays)
+    cost, components, summary = score(task, rec, Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
+    print(f"{name}: replayed {args.policy} in MuJoCo C (mj_step, float64), {spec.dmp.n_steps} steps")
+    print("cost " + f"{cost:.6g}  (" + "  ".join(f"{k} {v:.4g}" for k, v in components.items()) + ")")
+    if summary:
+        print("  ".join(f"{k} {v:.4g}" for k, v in summary.items()))
+    mjx_summary = args.policy.parent / "summary.json"
+    if mjx_summary.is_file():
+        mjx = json.loads(mjx_summary.read_text())
+        ref = mjx.get("cost_final")
+        if ref:
+            print(f"MJX evaluation cost (summary.json) {ref:.6g}; replay differs by {100 * (cost - ref) / ref:+.2f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""python -m pi2jax.replay: a learned policy in MuJoCo's C engine scores as in MJX (sim-to-sim check)."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pi2jax import replay
+
+POLICY = str(__import__("pathlib").Path(__file__).parent.parent / "docs" / "phantom_viapoint" / "policy.npz")
+
+
+def run(module, *args):
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, env=env, timeout=600)
+
+
+@pytest.mark.parametrize("name", ["phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door"])
+def test_replayed_cost_is_within_10_percent_of_mjx(tmp_path, name):
+    out = tmp_path / name
+    r = run("pi2jax.train", "--task", name, "--updates", "2", "--rollouts", "2", "--out", str(out), "--no-plots")
+    assert r.returncode == 0, r.stderr
+    r = run("pi2jax.replay", "--policy", str(out / "policy.npz"))
+    assert r.returncode == 0, r.stderr
+    diff = float(re.search(r"replay differs by ([-+0-9.]+) %", r.stdout).group(1))
+    assert abs(diff) <= 10.0, r.stdout
+    mjx = json.loads((out / "summary.json").read_text())
+    for key in ("switch_flipped", "door_open"):  # success is the same in both engines
+        if key in mjx:
+            assert re.search(rf"{key} {mjx[key]:.4g}\b", r.stdout), (key, mjx[key], r.stdout)
+
+
+def test_replay_follows_the_numpy_pd_reference(phantom_task):
+    """The replay loop is the PD law of Eq. 20 around mj_step: its torque is the clipped PD sum of what it recorded."""
+    import jax
+
+    from pi2jax import iteration as it
+
+    ev = jax.device_get(it.jit_evaluate(phantom_task, phantom_task.theta0))
+    plan = [np.asarray(x, float) for x in ev.plan]
+    rec = replay.simulate(phantom_task, *plan)
+    np.testing.assert_allclose(rec["q"], np.asarray(ev.record.q), atol=5e-4)
+    pd = -plan[2] * (rec["q"] - plan[0]) - plan[3] * (rec["qdot"] - plan[1])
+    lim = np.asarray(phantom_task.hyper.tau_limit)
+    np.testing.assert_allclose(rec["torque"], np.clip(pd, -lim, lim))
+    np.testing.assert_allclose(rec["sites"], np.asarray(ev.record.sites), atol=5e-4)
+
+
+def test_bad_policies_are_one_line_errors(tmp_path, capsys):
+    fake = tmp_path / "fake.npz"
+    np.savez(fake, q_d=np.zeros((3, 3)))
+    source = dict(np.load(POLICY))
+    other = tmp_path / "other.npz"
+    np.savez(other, **{**source, "model_sha256": "0" * 64})
+    nan = tmp_path / "nan.npz"
+    np.savez(nan, **{**source, "kp": source["kp"] * np.nan})
+    cases = [
+        (["--policy", str(tmp_path / "missing.npz")], "cannot read --policy"),
+        (["--policy", str(fake)], "is not a pi2jax policy"),
+        (["--policy", POLICY, "--task", "cbi_door"], "was learned on task 'phantom_viapoint', not 'cbi_door'"),
+        (["--policy", POLICY, "--task", "nope"], "unknown task 'nope'"),
+        (["--policy", str(other)], "another version of phantom.xml"),
+        (["--policy", str(nan)], "holds non-finite values"),
+    ]
+    for args, message in cases:
+        assert replay.main(args) == 2, args
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, err
