@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -28,12 +29,30 @@ def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m pi2jax.replay", description=__doc__.splitlines()[0].strip("`"))
     p.add_argument("--policy", type=Path, required=True, help="a policy.npz written by python -m pi2jax.train")
     p.add_argument("--task", default=None, help="the task (default: the one recorded in the policy)")
+    p.add_argument("--render", type=Path, default=None, metavar="FILE.gif",
+                   help="also write an animated GIF of the replay (25 frames/s, MuJoCo's offscreen renderer; needs EGL or OSMesa)")
     return p
 
 
-def simulate(task, q_d, qd_d, kp, kd) -> dict:
+FPS, WIDTH, HEIGHT = 25, 320, 240
+
+
+def _renderer(model):
+    """MuJoCo's offscreen renderer, or a one-line reason why there is none."""
+    import mujoco
+
+    try:
+        return mujoco.Renderer(model, HEIGHT, WIDTH), None
+    except Exception as err:  # no GL context: mujoco raises FatalError or AttributeError
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        return None, (f"--render needs an OpenGL backend and none worked (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}: "
+                      f"{reason}); install Debian's libegl1 (EGL) or libosmesa6 (OSMesa) and set MUJOCO_GL=egl or osmesa")
+
+
+def simulate(task, q_d, qd_d, kp, kd, renderer=None) -> dict:
     """The PD law of Eq. 20 around mj_step from the task's start state. Arrays (N, D) float64.
-    Returns the record {q, qdot, qpos, qvel, sites, torque} with the conventions of pi2jax.rollout.Record."""
+    Returns the record {q, qdot, qpos, qvel, sites, torque} with the conventions of pi2jax.rollout.Record,
+    plus "frames": (F, H, W, 3) uint8 images at 25 frames/s when a ``mujoco.Renderer`` is given."""
     import mujoco
 
     spec = task.spec
@@ -47,7 +66,11 @@ def simulate(task, q_d, qd_d, kp, kd) -> dict:
     n = q_d.shape[0]
     rec = {"q": np.empty((n, len(qi))), "qdot": np.empty((n, len(qi))), "qpos": np.empty((n, m.nq)),
            "qvel": np.empty((n, m.nv)), "sites": np.empty((n, len(si), 3)), "torque": np.empty((n, len(qi)))}
+    frames, every = [], max(1, round(1.0 / (FPS * spec.dmp.dt)))
     for i in range(n):
+        if renderer is not None and i % every == 0:
+            renderer.update_scene(d)
+            frames.append(renderer.render().copy())
         q, qdot = d.qpos[qi], d.qvel[di]
         ff = (d.qfrc_bias - d.qfrc_gravcomp)[di] if w.feedforward == "bias" else 0.0
         tau = np.clip(-kp[i] * (q - q_d[i]) - kd[i] * (qdot - qd_d[i]) + ff, -lim, lim)
@@ -56,6 +79,8 @@ def simulate(task, q_d, qd_d, kp, kd) -> dict:
         for _ in range(w.n_substeps):
             mujoco.mj_step(m, d)
         rec["sites"][i] = d.site_xpos[si]  # the step's forward pass: the kinematics of the state at t_i
+    if renderer is not None:
+        rec["frames"] = np.asarray(frames)
     return rec
 
 
@@ -67,6 +92,7 @@ def score(task, rec: dict, plan) -> tuple[float, dict, dict]:
     from pi2jax.rollout import Plan, Record
 
     spec = task.spec
+    rec = {k: v for k, v in rec.items() if k != "frames"}
     record = Record(**{k: jnp.asarray(v, jnp.float32) for k, v in rec.items()})
     step, terminal = spec.cost_fn(record, plan, task.hyper.cost, spec.dmp.dt)
     components = {k: float(np.sum(np.asarray(v))) for k, v in step.items()} | {k: float(v) for k, v in terminal.items()}
@@ -78,6 +104,8 @@ def score(task, rec: dict, plan) -> tuple[float, dict, dict]:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
+    if args.render is not None:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless; read when mujoco first renders
 
     def error(message):
         print(f"python -m pi2jax.replay: error: {message}", file=sys.stderr)
@@ -114,12 +142,28 @@ def main(argv=None) -> int:
     if not all(np.all(np.isfinite(a)) for a in arrays):
         return error(f"{args.policy} holds non-finite values")
 
-    rec = simulate(task, *arrays)
+    renderer = None
+    if args.render is not None:
+        if args.render.suffix.lower() != ".gif":
+            return error(f"--render writes a GIF; give a file name ending in .gif, not {args.render.name}")
+        import mujoco
+
+        renderer, why = _renderer(mujoco.MjModel.from_xml_path(spec.model_file))
+        if renderer is None:
+            return error(why)
+    rec = simulate(task, *arrays, renderer=renderer)
+    if renderer is not None:
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in rec["frames"]]
+        images[0].save(args.render, save_all=True, append_images=images[1:], duration=int(1000 / FPS), loop=0)
     cost, components, summary = score(task, rec, Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
     print(f"{name}: replayed {args.policy} in MuJoCo C (mj_step, float64), {spec.dmp.n_steps} steps")
     print("cost " + f"{cost:.6g}  (" + "  ".join(f"{k} {v:.4g}" for k, v in components.items()) + ")")
     if summary:
         print("  ".join(f"{k} {v:.4g}" for k, v in summary.items()))
+    if renderer is not None:
+        print(f"wrote {args.render} ({len(rec['frames'])} frames, {FPS} frames/s)")
     mjx_summary = args.policy.parent / "summary.json"
     if mjx_summary.is_file():
         mjx = json.loads(mjx_summary.read_text())

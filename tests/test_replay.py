@@ -70,3 +70,15 @@ def test_bad_policies_are_one_line_errors(tmp_path, capsys):
         assert replay.main(args) == 2, args
         err = capsys.readouterr().err
         assert message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_render_writes_a_gif_or_says_why_not(tmp_path, capsys):
+    gif = tmp_path / "replay.gif"
+    code = replay.main(["--policy", POLICY, "--render", str(gif)])
+    out, err = capsys.readouterr()
+    if code == 0:
+        assert gif.read_bytes()[:6] in (b"GIF87a", b"GIF89a") and f"wrote {gif} (50 frames" in out
+    else:  # a machine without EGL or OSMesa: one clear line
+        assert code == 2 and "--render needs an OpenGL backend" in err and len(err.strip().splitlines()) == 1
+    assert replay.main(["--policy", POLICY, "--render", str(tmp_path / "replay.mp4")]) == 2
+    assert "give a file name ending in .gif" in capsys.readouterr().err
