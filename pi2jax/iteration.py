@@ -143,11 +143,11 @@ def noise_variance(task: Task, update: jax.Array) -> dict:
     return {g: task.hyper.sigma2[g] * task.hyper.gamma ** update.astype(task.hyper.gamma.dtype) for g in GROUPS}
 
 
-def rollout_samples(task: Task, state: PI2State, key: jax.Array) -> dict:
+def rollout_samples(task: Task, state: PI2State, key: jax.Array, variance: dict | None = None) -> dict:
     """The parameters :func:`iteration` simulates for this key: K noisy samples theta + eps,
     eps ~ N(0, sigma^2 gamma^n) per group, and theta itself as row K + 1 (the evaluation).
-    Returns {group: (K + 1, [N,] D, B)}."""
-    variance = noise_variance(task, state.update)
+    variance: {group: ()}, default :func:`noise_variance` of ``state``. Returns {group: (K + 1, [N,] D, B)}."""
+    variance = noise_variance(task, state.update) if variance is None else variance
     keys = dict(zip(GROUPS, jax.random.split(key, len(GROUPS))))
     rows = {}
     for g in GROUPS:
@@ -166,7 +166,7 @@ def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Me
     n_new = spec.n_rollouts
     variance = noise_variance(task, state.update)
     # The K noisy roll-outs and, as row K + 1, the noiseless one of theta: one batch, one physics scan.
-    rows = rollout_samples(task, state, key)
+    rows = rollout_samples(task, state, key, variance)
     batch = jax.vmap(simulate, in_axes=(None, 0))
     if mesh is not None and task.spec.engine == "mjx":  # the native engine threads by itself
         batch = shard_rollouts(batch, mesh)
@@ -253,18 +253,15 @@ class CompiledIteration:
         # split. (Left free, XLA may shard the elites, and the state one call returns would not be the
         # next call's input.) Inputs are placed before each call, so that an uncommitted first state and
         # the committed states returned later hit the same compiled function.
-        self._place = (lambda x: x) if mesh is None else (lambda x: jax.device_put(x, self._replicated(mesh)))
-        shardings = {} if mesh is None else dict(in_shardings=self._replicated(mesh), out_shardings=self._replicated(mesh))
+        replicated = None if mesh is None else jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+        self._place = (lambda x: x) if mesh is None else (lambda x: jax.device_put(x, replicated))
+        shardings = {} if mesh is None else dict(in_shardings=replicated, out_shardings=replicated)
         self.task, self._leaves = task, self._place(leaves)
         key = jax.random.PRNGKey(0) if key is None else key
         t0 = time.perf_counter()
         self._jit = jax.jit(run, **shardings)
         self._jit.lower(self._leaves, self._place(init(task)), self._place(key)).compile()  # the jit's first call reuses it
         self.compile_s = time.perf_counter() - t0
-
-    @staticmethod
-    def _replicated(mesh):
-        return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
 
     def __call__(self, state: PI2State, key: jax.Array) -> tuple[PI2State, Metrics]:
         return self._jit(self._leaves, self._place(state), self._place(key))  # jit's C++ dispatch: faster than the AOT object

@@ -47,13 +47,6 @@ def noise_coefficients(basis: jax.Array, eps: jax.Array) -> jax.Array:
     return jnp.where(gg[None, :, None] > 0, coef / jnp.where(gg > 0, gg, 1.0)[None, :, None], 0.0)
 
 
-def project_noise(basis: jax.Array, eps: jax.Array) -> jax.Array:
-    """M_{t_i} eps_{t_i} (Table 1), the component of the noise along g_{t_i}, the only part of it
-    that changed the roll-out at time t_i. basis: (N, B); eps: (K, N, D, B) or (K, D, B).
-    Returns (K, N, D, B)."""
-    return noise_coefficients(basis, eps)[..., None] * basis[None, :, None, :]
-
-
 def control_cost(theta: dict, coefficients: dict, basis: dict, control_weight: dict) -> jax.Array:
     """(theta + M eps)^T R (theta + M eps) per roll-out and step, summed over groups and DOFs.
 
