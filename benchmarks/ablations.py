@@ -26,10 +26,11 @@ import pi2jax  # noqa: F401  (XLA flags and CPU devices before JAX starts)
 def _variant(task, **options):
     import mujoco
 
+    from pi2jax.model_source import open_model
     from pi2jax.task import start_angles
     from pi2jax.tasks import mjcf
 
-    m = mujoco.MjModel.from_xml_path(task.spec.model_file)
+    m = open_model(task.spec.model_file)
     for name, value in options.items():
         if name == "disable":
             m.opt.disableflags |= int(value)

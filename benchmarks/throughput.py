@@ -174,7 +174,9 @@ def sample_plans(task, state=None, key=None):
 def numpy_loop_method(task, plans):
     import mujoco
 
-    m = mujoco.MjModel.from_xml_path(task.spec.model_file)
+    from pi2jax.model_source import open_model
+
+    m = open_model(task.spec.model_file)
     d = mujoco.MjData(m)
     w = task.spec.wiring
     qi, di, ai = list(w.qpos_idx), list(w.dof_idx), list(w.act_idx)

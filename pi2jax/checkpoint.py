@@ -18,15 +18,20 @@ FILE = "checkpoint.npz"
 _STATE = ("update", "elite_state_costs", "elite_terminal_costs", "elite_valid")
 
 
-def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed: int, rows: list, snapshots: dict) -> Path:
-    """Write ``directory/checkpoint.npz`` atomically. state: a PI2State (NumPy or JAX arrays);
-    snapshots: {update: {"q", "q_d", "kp", "sites"}} (arrays)."""
+def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed, rows: list, snapshots) -> Path:
+    """Write ``directory/checkpoint.npz`` atomically. state: a PI2State (NumPy or JAX arrays; with a
+    leading seed axis S for S learners); n_failed, rows: JSON-able (an int and a list of row dicts, or
+    one per learner); snapshots: {update: {"q", "q_d", "kp", "sites"}} (arrays), or a list of S of those."""
     arrays = {f"theta_{g}": np.asarray(v) for g, v in state.theta.items()}
     arrays |= {f"elite_samples_{g}": np.asarray(v) for g, v in state.elite_samples.items()}
     arrays |= {name: np.asarray(getattr(state, name)) for name in _STATE}
-    arrays |= {f"snap_{u}_{k}": np.asarray(v) for u, snap in snapshots.items() for k, v in snap.items()}
-    meta = {"config": config, "next_call": int(next_call), "n_failed": int(n_failed), "rows": rows,
-            "snapshots": sorted(int(u) for u in snapshots)}
+    per_learner = isinstance(snapshots, list)
+    for s, snaps in enumerate(snapshots if per_learner else [snapshots]):
+        prefix = f"snap{s}_" if per_learner else "snap_"
+        arrays |= {f"{prefix}{u}_{k}": np.asarray(v) for u, snap in snaps.items() for k, v in snap.items()}
+    updates = [sorted(int(u) for u in snaps) for snaps in (snapshots if per_learner else [snapshots])]
+    meta = {"config": config, "next_call": int(next_call), "n_failed": n_failed, "rows": rows,
+            "snapshots": updates if per_learner else updates[0], "per_learner": per_learner}
     path = Path(directory) / FILE
     tmp = path.with_suffix(".npz.tmp")
     with open(tmp, "wb") as f:
@@ -39,7 +44,7 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed:
 
 def load(directory: Path) -> dict:
     """Read ``directory/checkpoint.npz``: {"config", "next_call", "n_failed", "rows", "snapshots", "key",
-    "state": {field: array or {group: array}}}. Raises ValueError (one line) when it is missing or unreadable."""
+    "state": {field: array or {group: array}}}, as :func:`save` was given them. Raises ValueError (one line) when it is missing or unreadable."""
     path = Path(directory) / FILE
     if not path.is_file():
         raise ValueError(f"{directory} holds no checkpoint ({FILE})")
@@ -53,5 +58,9 @@ def load(directory: Path) -> dict:
     state = {"theta": {g: data[f"theta_{g}"] for g in groups},
              "elite_samples": {g: data[f"elite_samples_{g}"] for g in groups}}
     state |= {name: data[name] for name in _STATE}
-    snapshots = {u: {k: data[f"snap_{u}_{k}"] for k in ("q", "q_d", "kp", "sites")} for u in meta["snapshots"]}
+    fields = ("q", "q_d", "kp", "sites")
+    if meta.pop("per_learner", False):
+        snapshots = [{u: {k: data[f"snap{s}_{u}_{k}"] for k in fields} for u in ups} for s, ups in enumerate(meta["snapshots"])]
+    else:
+        snapshots = {u: {k: data[f"snap_{u}_{k}"] for k in fields} for u in meta["snapshots"]}
     return {**meta, "snapshots": snapshots, "key": data["key"], "state": state}

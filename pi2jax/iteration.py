@@ -10,6 +10,7 @@ rides in the same batch as row K + 1, so ``Metrics`` of update n report the poli
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import NamedTuple
 
@@ -19,7 +20,7 @@ import optax
 
 from pi2jax import dmp, gains
 from pi2jax.native_engine import native_rollout
-from pi2jax.pi2 import pi2_update
+from pi2jax.ask_tell import update_with_elites
 from pi2jax.rollout import Plan, Record, rollout
 from pi2jax.sharding import shard_rollouts
 from pi2jax.task import GROUPS, Task, start_angles
@@ -178,28 +179,14 @@ def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Me
     q_new, phi_new = _totals(step, terminal)
 
     # New roll-outs first, then the elites of the previous update.
-    samples = {g: jnp.concatenate([rows[g][:n_new], state.elite_samples[g]]) for g in GROUPS}
-    q = jnp.concatenate([q_new, state.elite_state_costs])
-    phi = jnp.concatenate([phi_new, state.elite_terminal_costs])
-    finite = jnp.all(jnp.isfinite(q), axis=1) & jnp.isfinite(phi)
-    valid = finite & jnp.concatenate([jnp.ones((n_new,), bool), state.elite_valid])
-
-    eps = {g: samples[g] - state.theta[g] for g in GROUPS}  # (K, [N,] D, B); elites re-expressed against theta
     b_gain = _gain_basis(task)
     basis = {"traj": jnp.asarray(dmp.forcing_basis(spec.dmp)), "gain": jnp.asarray(b_gain.psi)}
     activations = {"traj": jnp.asarray(dmp.dmp_basis(spec.dmp).w), "gain": jnp.asarray(b_gain.w)}
-    result = pi2_update(
-        state.theta,
-        eps,
-        basis,
-        activations,
-        jnp.where(valid[:, None], q, 0.0),
-        jnp.where(valid, phi, 0.0),
-        task.hyper.control_weight,
-        task.hyper.h,
-        valid,
-    )
-    theta = optax.apply_updates(state.theta, result.delta)
+    elites = (state.elite_samples, state.elite_state_costs, state.elite_terminal_costs, state.elite_valid)
+    delta, (elite_samples, elite_q, elite_phi, elite_valid), result, valid, finite = update_with_elites(
+        state.theta, {g: rows[g][:n_new] for g in GROUPS}, q_new, phi_new, elites, basis, activations,
+        task.hyper.control_weight, task.hyper.h)
+    theta = optax.apply_updates(state.theta, delta)
     if spec.bound_gain_weights:
         # Footnote 3 bounds the gains, which gain_schedule does for every roll-out. Optionally bound
         # the weights as well (the basis is normalised, so weights in [K_min, K_max] give gains in it):
@@ -207,16 +194,13 @@ def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Me
         hp = task.hyper
         theta = {**theta, "gain": jnp.clip(theta["gain"], hp.k_min[:, None], hp.k_max[:, None])}
 
-    # Elites: the best total costs S(tau_0) of this update (invalid ones rank last).
-    total = jnp.where(valid, result.cost_to_go[:, 0], jnp.inf)
-    _, best = jax.lax.top_k(-total, spec.n_elite)
     new_state = PI2State(
         theta=theta,
         update=state.update + 1,
-        elite_samples={g: samples[g][best] for g in GROUPS},
-        elite_state_costs=q[best],
-        elite_terminal_costs=phi[best],
-        elite_valid=valid[best],
+        elite_samples=elite_samples,
+        elite_state_costs=elite_q,
+        elite_terminal_costs=elite_phi,
+        elite_valid=elite_valid,
     )
     metrics = Metrics(
         cost=evaluation.cost,
@@ -233,9 +217,23 @@ def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Me
 jit_iteration = jax.jit(iteration, static_argnames="mesh")
 
 
+def init_seeds(task: Task, n_seeds: int) -> PI2State:
+    """S copies of :func:`init` stacked on a leading axis, for ``jax.vmap`` over seeds."""
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (n_seeds, *x.shape)), init(task))
+
+
+def seed_keys(seed: int, n_seeds: int) -> jax.Array:
+    """(S, 2) keys PRNGKey(seed), ..., PRNGKey(seed + S - 1): learner s of a vmapped run draws what a
+    single run with seed + s draws."""
+    return jnp.stack([jax.random.PRNGKey(seed + s) for s in range(n_seeds)])
+
+
 class CompiledIteration:
     """``step(state, key) -> (state, metrics)``: :func:`iteration` for one task, compiled once.
 
+    n_seeds: None for one learner; S for S independent learners in one compiled function
+    (``jax.vmap`` over a leading axis of ``state`` (:func:`init_seeds`) and ``key`` (S, 2)). mesh: with
+    one learner the K roll-outs are split over its devices; with S learners the S learners are.
     The task's arrays (an ``mjx.Model`` has some 200) are flattened once here, so a call does not walk
     the model's pytree in Python (about 1 ms per call, a tenth of an iteration at small K), and calls
     go through jit's C++ dispatch (an ahead-of-time ``Compiled`` object checks each of the ~240
@@ -243,11 +241,24 @@ class CompiledIteration:
     compile_s: seconds spent tracing, lowering and compiling (less with the persistent cache).
     """
 
-    def __init__(self, task: Task, mesh: jax.sharding.Mesh | None = None, key: jax.Array | None = None):
+    def __init__(self, task: Task, mesh: jax.sharding.Mesh | None = None, key: jax.Array | None = None,
+                 n_seeds: int | None = None):
         leaves, treedef = jax.tree.flatten(task)
+        if n_seeds is None:
+            step = functools.partial(iteration, mesh=mesh)
+            example = init(task), jax.random.PRNGKey(0) if key is None else key
+        else:
+            batch = jax.vmap(lambda task, learner: iteration(task, *learner), in_axes=(None, 0))
+            if mesh is not None:
+                batch = shard_rollouts(batch, mesh)  # the learners, not their roll-outs, split over devices
+
+            def step(task, state, key):
+                return batch(task, (state, key))
+
+            example = init_seeds(task, n_seeds), seed_keys(0, n_seeds) if key is None else key
 
         def run(leaves, state, key):
-            return iteration(jax.tree.unflatten(treedef, leaves), state, key, mesh)
+            return step(jax.tree.unflatten(treedef, leaves), state, key)
 
         # With a mesh, every input and output is replicated over it: only the roll-outs inside are
         # split. (Left free, XLA may shard the elites, and the state one call returns would not be the
@@ -257,12 +268,13 @@ class CompiledIteration:
         self._place = (lambda x: x) if mesh is None else (lambda x: jax.device_put(x, replicated))
         shardings = {} if mesh is None else dict(in_shardings=replicated, out_shardings=replicated)
         self.task, self._leaves = task, self._place(leaves)
-        key = jax.random.PRNGKey(0) if key is None else key
         t0 = time.perf_counter()
         self._jit = jax.jit(run, **shardings)
-        self._jit.lower(self._leaves, self._place(init(task)), self._place(key)).compile()  # the jit's first call reuses it
+        self._jit.lower(self._leaves, *self._place(example)).compile()  # the jit's first call reuses it
         self.compile_s = time.perf_counter() - t0
 
     def __call__(self, state: PI2State, key: jax.Array) -> tuple[PI2State, Metrics]:
         return self._jit(self._leaves, self._place(state), self._place(key))  # jit's C++ dispatch: faster than the AOT object
+
+
 jit_evaluate = jax.jit(evaluate)

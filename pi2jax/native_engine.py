@@ -32,12 +32,13 @@ import mujoco.rollout
 import numpy as np
 
 from pi2jax.control import pd_torque
+from pi2jax.model_source import describe, open_spec
 from pi2jax.rollout import Plan, Record, Wiring
 
 
 @dataclass(frozen=True)
 class NativeEngine:
-    """Static, hashable description of a native engine: the MJCF file, the wiring, the threads (0: all cores)."""
+    """Static, hashable description of a native engine: the MJCF file (or text), the wiring, the threads (0: all cores)."""
 
     model_file: str
     wiring: Wiring
@@ -51,10 +52,10 @@ class PDActuatorModel:
         w = engine.wiring
         if w.feedforward != "none" or w.n_substeps != 1:
             raise ValueError("the mujoco engine needs feedforward 'none' and one physics step per control step")
-        spec = mujoco.MjSpec.from_file(engine.model_file)
+        spec = open_spec(engine.model_file)
         base = spec.compile()
         if base.na:
-            raise ValueError(f"the mujoco engine does not support actuator activations ({engine.model_file} has na = {base.na})")
+            raise ValueError(f"the mujoco engine does not support actuator activations ({describe(engine.model_file)} has na = {base.na})")
         self.nu0 = base.nu
         self.joint_ids = [int(base.actuator_trnid[a, 0]) for a in w.act_idx]
         for a, j in zip(w.act_idx, self.joint_ids):

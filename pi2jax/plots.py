@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
@@ -244,6 +245,55 @@ def learning_curve(history: Mapping[str, np.ndarray], path: str | os.PathLike, *
         for ax in (ax_lin, ax_log):
             ax.set_xlabel(X_LABELS.get(x, x))
             ax.grid(True, which="major", alpha=0.3)
+        if title:
+            fig.suptitle(title)
+        _save(fig, path)
+    finally:
+        plt.close(fig)
+
+
+def learning_curve_seeds(updates: np.ndarray, costs: np.ndarray, path: str | os.PathLike, *,
+                         title: str = "", seeds: Sequence[int] | None = None) -> None:
+    """Learning curve of S independent learners: median and interquartile band over seeds, each seed thin.
+
+    Args:
+        updates: (U,) update index (0 = initial policy).
+        costs: (S, U) cost of each learner's noiseless evaluation roll-out; non-finite entries are
+            left out of the median and the quartiles.
+        path: output PNG file.
+        title: optional figure title.
+        seeds: (S,) the seeds, for the legend (default 0..S-1).
+
+    Raises:
+        ValueError: when the shapes do not agree or there are no updates.
+    """
+    xs = _array("updates", updates, 1)
+    c = _array("costs", costs, 2)
+    if c.shape[1] != xs.shape[0] or xs.shape[0] == 0:
+        raise ValueError(f"costs must be (S, U) with U = len(updates) = {xs.shape[0]} > 0, got {c.shape}")
+    c = np.where(np.isfinite(c), c, np.nan)
+    seeds = list(range(c.shape[0])) if seeds is None else list(seeds)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an update where every seed failed: NaN
+        q25, q50, q75 = np.nanpercentile(c, [25, 50, 75], axis=0)
+    fig, axes = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN + 1, ROW_HEIGHT_IN + 0.5), sharex=True,
+                             layout="constrained")
+    try:
+        for ax, log in zip(axes, (False, True)):
+            pos = (lambda v: np.where(v > 0, v, np.nan)) if log else (lambda v: v)
+            for row in c:
+                ax.plot(xs, pos(row), color="0.75", linewidth=0.6)
+            ax.fill_between(xs, pos(q25), pos(q75), color="C0", alpha=0.3, linewidth=0,
+                            label="interquartile range")
+            ax.plot(xs, pos(q50), color="C0", linewidth=1.8, label=f"median of {c.shape[0]} seeds")
+            if log:
+                ax.set_yscale("log")
+            ax.set_title("total cost (log)" if log else "total cost (linear)")
+            ax.set_xlabel(X_LABELS["update"])
+            ax.set_ylabel("cost")
+            ax.grid(True, which="major", alpha=0.3)
+        axes[0].plot([], [], color="0.75", linewidth=0.6, label=f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}")
+        axes[0].legend(fontsize="small")
         if title:
             fig.suptitle(title)
         _save(fig, path)

@@ -9,7 +9,6 @@ cost in the run's ``summary.json``: a sim-to-sim check that what MJX learned is 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import sys
@@ -17,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pi2jax.tasks import TASKS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -55,9 +53,11 @@ def simulate(task, q_d, qd_d, kp, kd, renderer=None) -> dict:
     plus "frames": (F, H, W, 3) uint8 images at 25 frames/s when a ``mujoco.Renderer`` is given."""
     import mujoco
 
+    from pi2jax.model_source import open_model
+
     spec = task.spec
     w = spec.wiring
-    m = mujoco.MjModel.from_xml_path(spec.model_file)
+    m = open_model(spec.model_file)
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = np.asarray(task.data.qpos, float), np.asarray(task.data.qvel, float)
     mujoco.mj_forward(m, d)
@@ -111,33 +111,41 @@ def main(argv=None) -> int:
         print(f"python -m pi2jax.replay: error: {message}", file=sys.stderr)
         return 2
 
+    from pi2jax import model_source
+    from pi2jax import policy as policy_file
+    from pi2jax.tasks import factory
+
     try:
-        policy = dict(np.load(args.policy))
-    except (OSError, ValueError) as err:
-        return error(f"cannot read --policy {args.policy}: {str(err).splitlines()[0] if str(err) else type(err).__name__}")
-    needed = ("task", "joint_names", "dt", "q_d", "qd_d", "kp", "kd", "model_sha256")
-    if any(k not in policy for k in needed):
-        return error(f"{args.policy} is not a pi2jax policy (it lacks {', '.join(k for k in needed if k not in policy)})")
-    name = args.task or str(policy["task"])
-    if name not in TASKS:
-        return error(f"unknown task {name!r}; known tasks: {', '.join(sorted(TASKS))}")
-    if name != str(policy["task"]):
-        return error(f"{args.policy} was learned on task {str(policy['task'])!r}, not {name!r}")
+        policy = policy_file.load(args.policy)
+    except ValueError as err:
+        return error(str(err).replace("cannot read ", "cannot read --policy ", 1))
+    learned_on = str(policy["task"])
+    ref = str(policy["task_ref"]) if "task_ref" in policy else learned_on
+    name = args.task or ref
+    try:
+        factory(name)
+    except ValueError as err:
+        return error(str(err))
 
     import jax.numpy as jnp
 
     from pi2jax.rollout import Plan
     from pi2jax.tasks import make_task
 
-    task = make_task(name)
+    try:
+        task = make_task(name)
+    except (ValueError, FileNotFoundError) as err:
+        return error(str(err))
     spec = task.spec
+    if spec.name != learned_on:
+        return error(f"{args.policy} was learned on task {learned_on!r}, not {spec.name!r}")
     if list(policy["joint_names"]) != list(spec.joint_names) or abs(float(policy["dt"]) - spec.dmp.dt) > 1e-12:
         return error(f"{args.policy} does not match task {name}: joints or control period differ")
     if policy["q_d"].shape != (spec.dmp.n_steps, spec.dmp.n_dofs):
         return error(f"{args.policy} has q_d of shape {policy['q_d'].shape}, task {name} needs {(spec.dmp.n_steps, spec.dmp.n_dofs)}")
-    sha = hashlib.sha256(Path(spec.model_file).read_bytes()).hexdigest()
-    if str(policy["model_sha256"]) not in ("", sha):
-        return error(f"{args.policy} was learned on another version of {Path(spec.model_file).name} (SHA-256 differs)")
+    model_name = model_source.describe(spec.model_file) if model_source.is_xml_text(spec.model_file) else Path(spec.model_file).name
+    if str(policy["model_sha256"]) not in ("", model_source.sha256(spec.model_file)):
+        return error(f"{args.policy} was learned on another version of {model_name} (SHA-256 differs)")
     arrays = [np.asarray(policy[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
     if not all(np.all(np.isfinite(a)) for a in arrays):
         return error(f"{args.policy} holds non-finite values")
@@ -146,9 +154,8 @@ def main(argv=None) -> int:
     if args.render is not None:
         if args.render.suffix.lower() != ".gif":
             return error(f"--render writes a GIF; give a file name ending in .gif, not {args.render.name}")
-        import mujoco
 
-        renderer, why = _renderer(mujoco.MjModel.from_xml_path(spec.model_file))
+        renderer, why = _renderer(model_source.open_model(spec.model_file))
         if renderer is None:
             return error(why)
     rec = simulate(task, *arrays, renderer=renderer)
@@ -158,7 +165,7 @@ def main(argv=None) -> int:
         images = [Image.fromarray(f) for f in rec["frames"]]
         images[0].save(args.render, save_all=True, append_images=images[1:], duration=int(1000 / FPS), loop=0)
     cost, components, summary = score(task, rec, Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
-    print(f"{name}: replayed {args.policy} in MuJoCo C (mj_step, float64), {spec.dmp.n_steps} steps")
+    print(f"{spec.name}: replayed {args.policy} in MuJoCo C (mj_step, float64), {spec.dmp.n_steps} steps")
     print("cost " + f"{cost:.6g}  (" + "  ".join(f"{k} {v:.4g}" for k, v in components.items()) + ")")
     if summary:
         print("  ".join(f"{k} {v:.4g}" for k, v in summary.items()))

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import hashlib
 import json
 import signal
 import sys
@@ -18,7 +17,7 @@ import numpy as np
 
 from pi2jax import _runtime
 from pi2jax.native_engine import ENGINES
-from pi2jax.tasks import TASKS
+from pi2jax.tasks import TASKS, factory
 
 OUTPUTS = ("history.csv", "policy.npz", "summary.json", "learning_curve.png")
 
@@ -45,12 +44,15 @@ def _positive_int(minimum, maximum=None):
 
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m pi2jax.train", description="Learn a trajectory and gain schedule with PI² (Buchli et al. 2011).")
-    p.add_argument("--task", help=f"one of: {', '.join(sorted(TASKS))} (with --resume: taken from the run)")
+    p.add_argument("--task", help=f"one of: {', '.join(sorted(TASKS))}, or module.path:function returning a Task "
+                                  "(with --resume: taken from the run)")
     p.add_argument("--updates", type=_positive_int(1), default=None, help="PI² updates (default 100; with --resume: the run's)")
     p.add_argument("--rollouts", type=_positive_int(2), default=None, help="new noisy roll-outs per update (default: the task's)")
     p.add_argument("--elites", type=_positive_int(0), default=None,
                    help="best roll-outs of the previous update reused in each update (default: the task's)")
     p.add_argument("--seed", type=_positive_int(0, 2**32 - 1), default=None, help="PRNG seed (default 0)")
+    p.add_argument("--seeds", type=_positive_int(1, 4096), default=None,
+                   help="train S independent learners, seeds SEED..SEED+S-1, in one compiled function (default 1)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/TASK)")
     p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     p.add_argument("--bound-gain-weights", action="store_true", default=None,
@@ -65,15 +67,16 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _progress(u, total, cost, components, stream=sys.stderr):
+def _progress(u, total, cost, components, stream=sys.stderr, label="cost"):
     """A bar redrawn in place on a terminal; a line every tenth of the run in a log file."""
     parts = " ".join(f"{k} {v:.3g}" for k, v in components.items())
+    parts = f" ({parts})" if parts else ""
     if stream.isatty():
         width = 24
         done = int(width * u / total)
-        stream.write(f"\rupdate {u:4d}/{total} [{'#' * done}{'.' * (width - done)}] cost {cost:10.4g} ({parts})   ")
+        stream.write(f"\rupdate {u:4d}/{total} [{'#' * done}{'.' * (width - done)}] {label} {cost:10.4g}{parts}   ")
     elif u % max(1, total // 10) == 0 or u == total:
-        stream.write(f"update {u:4d}/{total} cost {cost:10.4g} ({parts})\n")
+        stream.write(f"update {u:4d}/{total} {label} {cost:10.4g}{parts}\n")
     stream.flush()
 
 
@@ -98,23 +101,27 @@ def _resolve(args):
     (settings dict, checkpoint or None, output directory); raises ValueError with a one-line message."""
     from pi2jax import checkpoint
 
-    given = {"task": args.task, "seed": args.seed, "n_rollouts": args.rollouts, "n_elite": args.elites,
+    given = {"task": args.task, "seed": args.seed, "seeds": args.seeds, "n_rollouts": args.rollouts, "n_elite": args.elites,
              "bound_gain_weights": args.bound_gain_weights, "engine": args.engine}
     if args.resume is None:
         if args.task is None:
             raise ValueError("the following arguments are required: --task (or --resume DIR)")
-        out = args.out or Path("runs") / args.task
+        factory(args.task)  # unknown task or unimportable module: a one-line error before anything is written
+        out = args.out or Path("runs") / args.task.replace(":", "_").split(".")[-1]
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {out} exists and is not a directory")
         if out.exists() and any((out / f).exists() for f in (*OUTPUTS, checkpoint.FILE)) and not args.overwrite:
             raise ValueError(f"{out} already holds a run; pass --resume {out}, --overwrite or another --out")
-        settings = {**given, "seed": args.seed or 0, "bound_gain_weights": bool(args.bound_gain_weights),
+        seed, seeds = args.seed or 0, args.seeds or 1
+        if seed + seeds - 1 > 2**32 - 1:
+            raise ValueError(f"--seed {seed} with --seeds {seeds} goes past the largest seed, 4294967295")
+        settings = {**given, "seed": seed, "seeds": seeds, "bound_gain_weights": bool(args.bound_gain_weights),
                     "engine": args.engine or "mjx", "updates": args.updates or 100}
         return settings, None, out
     if args.out is not None and args.out != args.resume:
         raise ValueError("give --resume DIR or --out DIR, not two different directories")
     ck = checkpoint.load(args.resume)
-    cfg = ck["config"]
+    cfg = {"seeds": 1, **ck["config"]}
     for name, value in given.items():
         if value is not None and value != cfg[name]:
             raise ValueError(f"--resume {args.resume} holds a run with {name} = {cfg[name]!r}, not {value!r}")
@@ -137,10 +144,29 @@ def _write_history(path, rows):
         writer.writerows(rows)
 
 
+def _build_task(settings):
+    """The configured task; ValueError (one line) for anything that keeps it from being built."""
+    from pi2jax.native_engine import use_engine
+    from pi2jax.tasks import accepts, make_task
+
+    name = settings["task"]
+    overrides = {k: settings[k] for k in ("n_rollouts", "n_elite") if settings[k] is not None}
+    for k, flag in (("n_rollouts", "--rollouts"), ("n_elite", "--elites")):
+        if k in overrides and not accepts(name, k):
+            raise ValueError(f"task {name!r} takes no {k}, so {flag} cannot be set")
+    try:
+        task = make_task(name, **overrides)
+    except (ValueError, FileNotFoundError):
+        raise
+    except Exception as err:  # a user's task function failed: say where, in one line
+        raise ValueError(f"task {name!r} failed to build: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}") from None
+    if settings["bound_gain_weights"]:
+        task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
+    return use_engine(task, settings["engine"])
+
+
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    if args.task is not None and args.task not in TASKS:
-        return _error(f"unknown task {args.task!r}; known tasks: {', '.join(sorted(TASKS))}")
     try:
         settings, ck, out = _resolve(args)
     except ValueError as err:
@@ -152,33 +178,38 @@ def main(argv=None) -> int:
 
     from pi2jax import checkpoint
     from pi2jax import iteration as it
-    from pi2jax.native_engine import use_engine
+    from pi2jax import policy
     from pi2jax.sharding import rollout_mesh
-    from pi2jax.tasks import make_task
 
-    overrides = {k: settings[k] for k in ("n_rollouts", "n_elite") if settings[k] is not None}
     try:
-        task = make_task(settings["task"], **overrides)
-        if settings["bound_gain_weights"]:
-            task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
-        task = use_engine(task, settings["engine"])
+        task = _build_task(settings)
     except (ValueError, FileNotFoundError) as err:
         return _error(str(err))
     spec = task.spec
     settings |= {"n_rollouts": spec.n_rollouts, "n_elite": spec.n_elite}
-    config = {k: settings[k] for k in ("task", "seed", "n_rollouts", "n_elite", "bound_gain_weights", "engine", "updates")}
-    updates = settings["updates"]
+    config = {k: settings[k] for k in ("task", "seed", "seeds", "n_rollouts", "n_elite", "bound_gain_weights", "engine", "updates")}
+    updates, n_seeds = settings["updates"], settings["seeds"]
+    batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
+    seeds = [settings["seed"] + s for s in range(n_seeds)]
+    dirs = [out / f"seed_{seed}" for seed in seeds] if batched else [out]
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        for d in dirs:
+            d.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         return _error(f"cannot create --out {out}: {err.strerror}")
 
+    def learner(tree, s):
+        return jax.tree.map(lambda x: x[s], tree) if batched else tree
+
     t_start = time.perf_counter()
     if ck is None:
-        state, key = it.init(task), jax.random.PRNGKey(settings["seed"])
-        start, n_failed, rows, snapshots = 0, 0, [], {}
+        if batched:
+            state, key = it.init_seeds(task, n_seeds), it.seed_keys(settings["seed"], n_seeds)
+        else:
+            state, key = it.init(task), jax.random.PRNGKey(settings["seed"])
+        start, n_failed, rows, snapshots = 0, [0] * n_seeds, [[] for _ in seeds], [{} for _ in seeds]
     else:
-        fresh = it.init(task)
+        fresh = it.init_seeds(task, n_seeds) if batched else it.init(task)
         loaded = ck["state"]
         state = it.PI2State(theta={g: jnp.asarray(v) for g, v in loaded["theta"].items()},
                             update=jnp.asarray(loaded["update"]),
@@ -190,14 +221,29 @@ def main(argv=None) -> int:
                 a.shape != b.shape for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(fresh))):
             return _error(f"the checkpoint in {out} does not fit task {spec.name} as configured")
         key = jnp.asarray(ck["key"])
-        start, n_failed, rows, snapshots = ck["next_call"], ck["n_failed"], ck["rows"][:ck["next_call"]], ck["snapshots"]
-    mesh = rollout_mesh(spec.n_rollouts + 1) if settings["engine"] == "mjx" else None
-    step = it.CompiledIteration(task, mesh, key)
+        per = (lambda x: x) if batched else (lambda x: [x])
+        start, n_failed, snapshots = ck["next_call"], per(ck["n_failed"]), per(ck["snapshots"])
+        rows = [r[:start] for r in per(ck["rows"])]
+    # One learner: its roll-outs split over the devices; S learners: the learners split over them.
+    mesh = rollout_mesh(n_seeds if batched else spec.n_rollouts + 1) if settings["engine"] == "mjx" else None
+    step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None)
     compile_s = time.perf_counter() - t_start
     devices = f"{mesh.size} devices" if mesh is not None else "1 device" if settings["engine"] == "mjx" else "MuJoCo C engine"
     resumed = "" if ck is None else f", resumed at update {start}"
+    learners = f", {n_seeds} seeds ({seeds[0]}-{seeds[-1]})" if batched else ""
     print(f"{spec.name}: K = {spec.n_rollouts} new + {spec.n_elite} elite roll-outs, N = {spec.dmp.n_steps} steps, "
-          f"{updates} updates, {settings['engine']} ({devices}){resumed}; compiled in {compile_s:.1f} s", file=sys.stderr)
+          f"{updates} updates{learners}, {settings['engine']} ({devices}){resumed}; compiled in {compile_s:.1f} s", file=sys.stderr)
+
+    def save_checkpoint(next_call):
+        pick = (lambda x: x) if batched else (lambda x: x[0])
+        checkpoint.save(out, config=config, state=jax.device_get(state), key=key, next_call=next_call,
+                        n_failed=pick(n_failed), rows=pick(rows), snapshots=pick(snapshots))
+
+    def split(key):
+        if batched:
+            pairs = jax.vmap(jax.random.split)(key)
+            return pairs[:, 0], pairs[:, 1]
+        return tuple(jax.random.split(key))
 
     stop = []
     previous = {s: signal.signal(s, lambda signum, frame: stop.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -209,26 +255,34 @@ def main(argv=None) -> int:
     try:
         for u in range(start, updates + 1):
             if (u % args.checkpoint_every == 0 or u == updates) and not (ck is not None and u == start):
-                checkpoint.save(out, config=config, state=jax.device_get(state), key=key, next_call=u,
-                                n_failed=n_failed, rows=rows, snapshots=snapshots)
-            key, sub = jax.random.split(key)
+                save_checkpoint(u)
+            key, sub = split(key)
             new_state, metrics = step(state, sub)
             m = jax.device_get(metrics._replace(evaluation=None))
-            rows.append(_row(u, u * spec.n_rollouts, m.cost, m.components, n_failed, time.perf_counter() - t0))
-            if u in wanted:
-                snapshots[u] = _snapshot(jax.device_get(metrics.evaluation))
-            if u == updates:
-                final = jax.device_get(metrics.evaluation)
-            _progress(u, updates, m.cost, m.components)
+            wall = time.perf_counter() - t0
+            for s in range(n_seeds):
+                ms = learner(m, s)
+                rows[s].append(_row(u, u * spec.n_rollouts, ms.cost, ms.components, n_failed[s], wall))
+            if u in wanted or u == updates or stop:
+                evaluation = jax.device_get(metrics.evaluation)
+                for s in range(n_seeds):
+                    if u in wanted:
+                        snapshots[s][u] = _snapshot(learner(evaluation, s))
+                if u == updates:
+                    final = evaluation
+            if batched:
+                _progress(u, updates, float(np.nanmedian(m.cost)), {}, label=f"median cost of {n_seeds} seeds")
+            else:
+                _progress(u, updates, m.cost, m.components)
             if u < updates:
-                state, n_failed = new_state, m.n_failed
+                state, n_failed = new_state, [int(x) for x in np.atleast_1d(m.n_failed)]
                 if stop:
-                    checkpoint.save(out, config=config, state=jax.device_get(state), key=key, next_call=u + 1,
-                                    n_failed=n_failed, rows=rows, snapshots=snapshots)
-                    _write_history(out / "history.csv", rows)
+                    save_checkpoint(u + 1)
+                    for s, d in enumerate(dirs):
+                        _write_history(d / "history.csv", rows[s])
                     if not args.no_plots:
-                        last = snapshots if u in snapshots else {**snapshots, u: _snapshot(jax.device_get(metrics.evaluation))}
-                        _write_figures(out, task, rows, last)
+                        last = [snaps if u in snaps else {**snaps, u: _snapshot(learner(evaluation, s))} for s, snaps in enumerate(snapshots)]
+                        _write_all_figures(out, dirs, task, rows, last, seeds)
                     name = signal.Signals(stop[0]).name
                     print(f"\n{name}: stopped after update {u + 1} of {updates}; wrote the checkpoint, history and figures "
                           f"to {out}; continue with --resume {out}", file=sys.stderr)
@@ -240,49 +294,62 @@ def main(argv=None) -> int:
     if sys.stderr.isatty():
         sys.stderr.write("\n")
 
-    _write_history(out / "history.csv", rows)
-    _write_policy(out / "policy.npz", task, jax.device_get(state.theta), final)
+    theta = jax.device_get(state.theta)
+    summaries = []
+    for s, d in enumerate(dirs):
+        _write_history(d / "history.csv", rows[s])
+        ev = learner(final, s)
+        policy.save(d / "policy.npz", task, learner(theta, s), ev, task_ref=settings["task"])
+        r = rows[s]
+        summary = {"cost_initial": r[0]["cost"], "cost_final": r[-1]["cost"], "compile_s": round(compile_s, 2),
+                   "updates_s": round(train_s, 2)}
+        if len(r) > 20:
+            summary["cost_20_over_initial"] = r[20]["cost"] / r[0]["cost"]
+        if spec.summary_fn is not None:
+            summary |= spec.summary_fn(ev, task.hyper, spec.dmp.dt)
+        (d / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        summaries.append(summary)
     if not args.no_plots:
-        _write_figures(out, task, rows, snapshots)
-    summary = {"cost_initial": rows[0]["cost"], "cost_final": rows[-1]["cost"], "compile_s": round(compile_s, 2),
-               "updates_s": round(train_s, 2)}
-    if len(rows) > 20:
-        summary["cost_20_over_initial"] = rows[20]["cost"] / rows[0]["cost"]
-    if spec.summary_fn is not None:
-        summary |= spec.summary_fn(final, task.hyper, spec.dmp.dt)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print("  ".join(f"{k} {v:.4g}" for k, v in summary.items()), file=sys.stderr)
+        _write_all_figures(out, dirs, task, rows, snapshots, seeds)
+    if batched:
+        summary = _seeds_summary(seeds, summaries)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    shown = {k: v for k, v in summary.items() if not batched or k.endswith("_median")}
+    print("  ".join(f"{k} {v:.4g}" for k, v in shown.items() if isinstance(v, float | int)), file=sys.stderr)
     total_s = time.perf_counter() - t_start
-    first, last = rows[0], rows[-1]
-    print(f"cost {first['cost']:.4g} -> {last['cost']:.4g} after {updates} updates; "
-          f"compile {compile_s:.1f} s, updates {train_s:.1f} s, total {total_s:.1f} s; wrote {out}", file=sys.stderr)
+    first = np.median([r[0]["cost"] for r in rows])
+    last = np.median([r[-1]["cost"] for r in rows])
+    what = f"median over {n_seeds} seeds, " if batched else ""
+    print(f"cost {first:.4g} -> {last:.4g} after {updates} updates ({what}compile {compile_s:.1f} s, updates {train_s:.1f} s, "
+          f"total {total_s:.1f} s); wrote {out}", file=sys.stderr)
     return 0
 
 
-def _write_policy(path, task, theta, final):
-    from pi2jax.task import start_angles
+def _seeds_summary(seeds, summaries) -> dict:
+    """Median and quartiles over seeds of every number the runs' summaries share, and the seeds' own."""
+    out = {"seeds": seeds, "compile_s": summaries[0]["compile_s"], "updates_s": summaries[0]["updates_s"]}
+    for k in summaries[0]:
+        if k in out:
+            continue
+        values = np.array([s[k] for s in summaries], float)
+        q25, q50, q75 = np.nanpercentile(values, [25, 50, 75])
+        out |= {f"{k}_median": float(q50), f"{k}_q25": float(q25), f"{k}_q75": float(q75)}
+    return out
 
-    spec, hp = task.spec, task.hyper
-    xml = Path(spec.model_file) if spec.model_file else None
-    np.savez(
-        path,
-        task=spec.name,
-        joint_names=np.array(spec.joint_names),
-        dt=spec.dmp.dt,
-        control_rate_hz=1.0 / spec.dmp.dt,
-        t=np.arange(spec.dmp.n_steps) * spec.dmp.dt,
-        q_d=np.asarray(final.plan.q_d),
-        qd_d=np.asarray(final.plan.qd_d),
-        kp=np.asarray(final.plan.kp),
-        kd=np.asarray(final.plan.kd),
-        q_sim=np.asarray(final.record.q),
-        theta_traj=np.asarray(theta["traj"]),
-        theta_gain=np.asarray(theta["gain"]),
-        xi=np.asarray(hp.xi), k_min=np.asarray(hp.k_min), k_max=np.asarray(hp.k_max),
-        q0=np.asarray(start_angles(task)), goal=np.asarray(hp.goal),
-        model_sha256=hashlib.sha256(xml.read_bytes()).hexdigest() if xml else "",
-        pi2jax_version=__import__("pi2jax").__version__,
-    )
+
+def _write_all_figures(out, dirs, task, rows, snapshots, seeds):
+    """One learner: its figures in ``out``. S learners: the median and interquartile learning curve in
+    ``out``, and each learner's figures in its own directory."""
+    if len(dirs) == 1:
+        _write_figures(out, task, rows[0], snapshots[0])
+        return
+    from pi2jax import plots
+
+    n = min(len(r) for r in rows)
+    costs = np.array([[row["cost"] for row in r[:n]] for r in rows])
+    plots.learning_curve_seeds(np.arange(n), costs, out / "learning_curve.png", title=task.spec.name, seeds=seeds)
+    for d, r, snaps in zip(dirs, rows, snapshots):
+        _write_figures(d, task, r, snaps)
 
 
 def _write_figures(out, task, rows, snapshots):

@@ -22,7 +22,7 @@ def run(module, *args):
 @pytest.mark.parametrize("name", ["phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door"])
 def test_replayed_cost_is_within_10_percent_of_mjx(tmp_path, name):
     out = tmp_path / name
-    r = run("pi2jax.train", "--task", name, "--updates", "2", "--rollouts", "2", "--out", str(out), "--no-plots")
+    r = run("pi2jax.train", "--task", name, "--updates", "2", "--rollouts", "2", "--elites", "1", "--out", str(out), "--no-plots")
     assert r.returncode == 0, r.stderr
     r = run("pi2jax.replay", "--policy", str(out / "policy.npz"))
     assert r.returncode == 0, r.stderr

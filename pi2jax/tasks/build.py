@@ -39,6 +39,9 @@ def _check_numbers(name, *, sigma2_traj, sigma2_gain, gamma, dt, h, n_rollouts, 
         bad(f"n_rollouts must be >= 2, got {n_rollouts}")
     if n_elite < 0:
         bad(f"n_elite must be >= 0, got {n_elite}")
+    if n_elite > n_rollouts:
+        bad(f"n_elite = {n_elite} exceeds n_rollouts = {n_rollouts}: an update reuses at most as many old roll-outs "
+            "as it draws new ones (the paper: 4 + 4 and 5 + 5)")
     lo, hi, k0 = (np.asarray(x, float) for x in (k_min, k_max, initial_gains))
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo >= 0) and np.all(lo <= hi)):
         bad(f"gain range needs 0 <= K_min <= K_max (finite), got K_min {lo.tolist()}, K_max {hi.tolist()}")
@@ -56,8 +59,11 @@ def make(
     name: str,
     xml: str,
     joints: tuple[str, ...],
-    sites: tuple[str, ...],
-    demo: np.ndarray,
+    sites: tuple[str, ...] = (),
+    demo: np.ndarray | None = None,
+    start=None,
+    goal=None,
+    duration: float | None = None,
     dt: float,
     cost_fn: Callable,
     components: tuple[str, ...],
@@ -80,20 +86,39 @@ def make(
 ) -> Task:
     """Build a task whose DMPs are fitted to ``demo`` (N, D) and whose gains start constant.
 
-    The DMP starts at demo[0] and ends at demo[-1]; the physics starts at rest at demo[0] (other
-    joints of the model at ``start_qpos``, default the model's qpos0). initial_gains, k_min, k_max:
-    () or (D,) [Nm/rad]. xi is the per-joint critical damping of the model at demo[0]. cost: the
-    cost function's parameters (values become float32 arrays unless they are integer arrays).
+    xml: the MJCF file's path, or the MJCF text itself. joints: the D controlled joints, each driven by
+    a torque actuator (gear 1); sites: sites whose world positions the roll-out records (``record.sites``).
+    demo: (N, D) joint angles [rad] on the control grid, or give ``start``, ``goal`` (D,) and ``duration``
+    [s] for a minimum-jerk movement of N = round(duration / dt) steps. dt: the control period [s], equal to
+    the model's timestep. The DMP starts at demo[0] and ends at demo[-1]; the physics starts at rest at
+    demo[0] (other joints of the model at ``start_qpos``, default the model's qpos0).
+    cost_fn(record, plan, cost, dt) -> ({name: (N,)} per-step costs, {name: ()} terminal costs), in JAX:
+    record (:class:`pi2jax.rollout.Record`) and plan (:class:`pi2jax.rollout.Plan`) of one roll-out, cost
+    the dict of parameters below; components: every name it returns, step and terminal.
+    cost: the cost function's parameters (values become float32 arrays unless they are integer arrays;
+    keys starting with ``w_`` are weights and must be >= 0). initial_gains, k_min, k_max: () or (D,)
+    [Nm/rad]. xi is the per-joint critical damping of the model at demo[0] (K_D = xi sqrt(K_P)).
+    sigma2_traj, sigma2_gain: initial exploration variances; gamma: their decay per update; h: the
+    temperature constant (10 in the paper). n_rollouts: K new roll-outs per update; n_elite: reused
+    best roll-outs of the previous update (<= K). Raises ValueError (one line) on bad numbers or models.
     """
+    if demo is None:
+        if start is None or goal is None or duration is None:
+            raise ValueError(f"{name}: give demo, or start, goal and duration")
+        if not (np.isfinite(duration) and np.isfinite(dt) and dt > 0 and duration >= 2 * dt):
+            raise ValueError(f"{name}: duration must be finite and at least two control periods, got {duration} s at dt = {dt} s")
+        demo = np.asarray(dmp.minimum_jerk(np.asarray(start, float), np.asarray(goal, float), round(duration / dt), dt).q)
+    demo = np.asarray(demo, float)
+    if demo.ndim != 2 or demo.shape[0] < 2 or not np.all(np.isfinite(demo)):
+        raise ValueError(f"{name}: the demonstration must be a finite (N, D) array with N >= 2, got shape {demo.shape}")
     _check_numbers(name, sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain, gamma=gamma, dt=dt, h=h,
                    n_rollouts=n_rollouts, n_elite=n_elite, k_min=k_min, k_max=k_max, initial_gains=initial_gains, cost=cost)
-    demo = np.asarray(demo, float)
     n, d = demo.shape
     if d != len(joints):
         raise ValueError(f"{name}: demonstration has {d} DOFs, {len(joints)} joints named")
     m, wiring, tau_limit = mjcf.load(xml, joints, sites, feedforward=feedforward)
     if abs(m.opt.timestep - dt) > 1e-12:
-        raise ValueError(f"{name} expects a {dt} s physics step, {xml} has {m.opt.timestep}")
+        raise ValueError(f"{name} expects a {dt} s physics step, {mjcf.describe(xml)} has {m.opt.timestep}")
     cfg = dmp.DMPConfig(n_dofs=d, n_basis=n_basis, n_steps=n, dt=dt)
     spec = TaskSpec(
         name=name, dmp=cfg, n_basis_gain=n_basis_gain, n_rollouts=n_rollouts, n_elite=n_elite,

@@ -8,32 +8,34 @@ import mujoco
 import numpy as np
 
 from pi2jax._runtime import import_mjx
+from pi2jax.model_source import describe, open_model
 from pi2jax.rollout import Wiring
 
 mjx = import_mjx()
 
 
 def load(path, joint_names, site_names=(), *, n_substeps=1, feedforward="none"):
-    """Load ``path`` and find, per joint name, its qpos/dof address and its torque actuator.
+    """Load ``path`` (a file, or MJCF text) and find, per joint name, its qpos/dof address and its
+    torque actuator.
 
     Each controlled joint needs one actuator of the same name, or one actuator that drives it
     with transmission type joint. Returns (mujoco.MjModel, Wiring, tau_limit (D,) [Nm]).
     Raises ValueError with a one-line message when something is missing.
     """
-    try:
-        m = mujoco.MjModel.from_xml_path(str(path))
-    except Exception as err:  # mujoco raises ValueError with a multi-line message
-        raise ValueError(f"cannot load MJCF {path}: {str(err).splitlines()[0]}") from None
+    m = open_model(path)
+    path = describe(path)
+    if not joint_names:
+        raise ValueError(f"{path}: no joints named to control")
     qpos_idx, dof_idx, act_idx, limits = [], [], [], []
     for name in joint_names:
         j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
         if j < 0:
-            raise ValueError(f"MJCF {path} has no joint named {name!r}")
+            raise ValueError(f"{path} has no joint named {name!r}")
         if int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
             raise ValueError(f"joint {name!r} of {path} is not a hinge or slide joint")
         drivers = [a for a in range(m.nu) if int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT) and m.actuator_trnid[a, 0] == j]
         if not drivers:
-            raise ValueError(f"MJCF {path} has no actuator on joint {name!r}")
+            raise ValueError(f"{path} has no actuator on joint {name!r}")
         a = drivers[0]
         qpos_idx.append(int(m.jnt_qposadr[j]))
         dof_idx.append(int(m.jnt_dofadr[j]))
@@ -50,7 +52,7 @@ def load(path, joint_names, site_names=(), *, n_substeps=1, feedforward="none"):
     for name in site_names:
         s = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, name)
         if s < 0:
-            raise ValueError(f"MJCF {path} has no site named {name!r}")
+            raise ValueError(f"{path} has no site named {name!r}")
         site_ids.append(s)
     wiring = Wiring(tuple(qpos_idx), tuple(dof_idx), tuple(act_idx), tuple(site_ids), n_substeps, feedforward)
     return m, wiring, np.asarray(limits)
@@ -92,37 +94,37 @@ def critical_xi(m: mujoco.MjModel, wiring: Wiring, q0, qpos=None) -> np.ndarray:
 
 def keyframe(path, name: str, joint_names) -> np.ndarray:
     """(D,) the angles of ``joint_names`` in the MJCF keyframe ``name`` (e.g. "start", "goal")."""
-    m = mujoco.MjModel.from_xml_path(str(path))
+    m = open_model(path)
     k = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, name)
     if k < 0:
-        raise ValueError(f"MJCF {path} has no keyframe named {name!r}")
+        raise ValueError(f"{describe(path)} has no keyframe named {name!r}")
     adr = [int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]) for j in joint_names]
     return np.asarray(m.key_qpos[k][adr], float)
 
 
 def joint_qpos_index(path, joint: str) -> int:
     """qpos address of one joint (e.g. a door hinge or a switch lever that the cost reads)."""
-    m = mujoco.MjModel.from_xml_path(str(path))
+    m = open_model(path)
     j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint)
     if j < 0:
-        raise ValueError(f"MJCF {path} has no joint named {joint!r}")
+        raise ValueError(f"{describe(path)} has no joint named {joint!r}")
     return int(m.jnt_qposadr[j])
 
 
 def custom_numeric(path, name: str) -> np.ndarray:
     """The data of ``<custom><numeric name=...>`` in an MJCF file (task constants kept with the model)."""
-    m = mujoco.MjModel.from_xml_path(str(path))
+    m = open_model(path)
     i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, name)
     if i < 0:
-        raise ValueError(f"MJCF {path} has no custom numeric {name!r}")
+        raise ValueError(f"{describe(path)} has no custom numeric {name!r}")
     adr, size = int(m.numeric_adr[i]), int(m.numeric_size[i])
     return np.asarray(m.numeric_data[adr:adr + size], float)
 
 
 def keyframe_qpos(path, name: str) -> np.ndarray:
     """(nq,) the whole qpos of keyframe ``name``."""
-    m = mujoco.MjModel.from_xml_path(str(path))
+    m = open_model(path)
     k = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, name)
     if k < 0:
-        raise ValueError(f"MJCF {path} has no keyframe named {name!r}")
+        raise ValueError(f"{describe(path)} has no keyframe named {name!r}")
     return np.asarray(m.key_qpos[k], float)

@@ -1,0 +1,54 @@
+"""An MJCF model given as a file path or as the XML text itself: load it, hash it, name it.
+
+A task records its model as ``TaskSpec.model_file``: a path for the product's robots, or the XML text
+for a model a user writes inline (``examples/``). Everything that reloads the model (MuJoCo's C
+engine, replay, the exported policy's SHA-256) goes through here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import mujoco
+
+
+def is_xml_text(source) -> bool:
+    """True when ``source`` is MJCF text rather than a file path."""
+    return isinstance(source, str) and source.lstrip().startswith("<")
+
+
+def describe(source) -> str:
+    """A short name for messages: the path, or "MJCF text" for inline XML."""
+    return "MJCF text" if is_xml_text(source) else str(source)
+
+
+def _first_line(err: Exception) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def open_model(source) -> mujoco.MjModel:
+    """Compile the model; ValueError with one line when it does not load."""
+    try:
+        if is_xml_text(source):
+            return mujoco.MjModel.from_xml_string(source)
+        return mujoco.MjModel.from_xml_path(str(source))
+    except Exception as err:  # mujoco raises ValueError with a multi-line message
+        raise ValueError(f"cannot load {describe(source)}: {_first_line(err)}") from None
+
+
+def open_spec(source) -> mujoco.MjSpec:
+    """The editable ``MjSpec`` of the model (for the native engine's PD actuators)."""
+    try:
+        return mujoco.MjSpec.from_string(source) if is_xml_text(source) else mujoco.MjSpec.from_file(str(source))
+    except Exception as err:
+        raise ValueError(f"cannot load {describe(source)}: {_first_line(err)}") from None
+
+
+def sha256(source) -> str:
+    """SHA-256 of the file's bytes or of the XML text (UTF-8); "" for no model."""
+    if not source:
+        return ""
+    data = source.encode() if is_xml_text(source) else Path(source).read_bytes()
+    return hashlib.sha256(data).hexdigest()
