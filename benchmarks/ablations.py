@@ -24,7 +24,6 @@ import pi2jax  # noqa: F401  (XLA flags and CPU devices before JAX starts)
 
 
 def _variant(task, **options):
-    import mujoco
 
     from pi2jax.model_source import open_model
     from pi2jax.task import start_angles

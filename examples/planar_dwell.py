@@ -60,7 +60,8 @@ def cost(record, plan, c, dt):
     """Per-step and terminal costs of one roll-out.
 
     record.sites: (N, 1, 3) fingertip positions; plan.kp: (N, 2). Per step: W_dwell |x - target| inside the
-    dwell window, W_gain sum K_P and W_acc |xdd|. Terminal: W_rest |qdot_N|^2, come to rest at the end.
+    dwell window, W_gain sum K_P and W_acc |xdd|. Terminal: W_goal |q_N - goal| + W_rest |qdot_N|^2, end at
+    the goal, at rest.
     """
     n = record.q.shape[0]
     x = record.sites[:, 0]
@@ -69,19 +70,22 @@ def cost(record, plan, c, dt):
     dwell = c["w_dwell"] * inside * jnp.linalg.norm(x - c["target"], axis=1)
     gain = c["w_gain"] * jnp.sum(plan.kp, axis=1)
     acc = c["w_acc"] * jnp.linalg.norm(end_effector_acceleration(x, dt), axis=1)
-    rest = c["w_rest"] * jnp.sum(record.qdot[-1] ** 2)
+    rest = c["w_goal"] * jnp.linalg.norm(record.q[-1] - c["goal"]) + c["w_rest"] * jnp.sum(record.qdot[-1] ** 2)
     return {"dwell": dwell, "gain": gain, "acc": acc}, {"rest": rest}
 
 
 def summary(evaluation, hyper, dt) -> dict:
     """Success measures (NumPy, outside jit): the largest fingertip distance from the target while it
-    must dwell [m], and the mean shoulder gain inside the dwell window over its mean outside."""
+    must dwell [m], the distance from the goal at the end [rad], and the mean shoulder gain inside the
+    dwell window over its mean outside."""
     c = hyper.cost
     x = np.asarray(evaluation.record.sites[:, 0])
     kp = np.asarray(evaluation.plan.kp)
     t = np.arange(x.shape[0]) * dt
     inside = (t >= float(c["dwell_start"])) & (t < float(c["dwell_end"]))
+    q_end = np.asarray(evaluation.record.q[-1])
     return {"dwell_error_max_m": float(np.max(np.linalg.norm(x[inside] - np.asarray(c["target"]), axis=1))),
+            "goal_error_rad": float(np.linalg.norm(q_end - np.asarray(c["goal"]))),
             "kp_shoulder_inside_over_outside": float(kp[inside, 0].mean() / kp[~inside, 0].mean())}
 
 
@@ -96,7 +100,8 @@ def make_task(n_rollouts: int = 6, n_elite: int = 2, duration: float = 1.0, sigm
         start=START, goal=GOAL, duration=duration, dt=dt,
         cost_fn=cost, components=("dwell", "gain", "acc", "rest"), summary_fn=summary,
         cost={"dwell_start": DWELL[0], "dwell_end": DWELL[1], "target": TARGET,
-              "w_dwell": 100.0, "w_gain": 1.0 / n, "w_acc": 0.2 / n, "w_rest": 1.0},
+              "goal": GOAL,
+              "w_dwell": 100.0, "w_gain": 1.0 / n, "w_acc": 0.2 / n, "w_goal": 20.0, "w_rest": 1.0},
         initial_gains=10.0, k_min=1.0, k_max=80.0,
         sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain, gamma=gamma,
         n_rollouts=n_rollouts, n_elite=n_elite, n_basis=8, n_basis_gain=8,

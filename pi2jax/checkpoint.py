@@ -18,10 +18,11 @@ FILE = "checkpoint.npz"
 _STATE = ("update", "elite_state_costs", "elite_terminal_costs", "elite_valid")
 
 
-def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed, rows: list, snapshots) -> Path:
+def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed, rows: list, snapshots, skipped=0) -> Path:
     """Write ``directory/checkpoint.npz`` atomically. state: a PI2State (NumPy or JAX arrays; with a
     leading seed axis S for S learners); n_failed, rows: JSON-able (an int and a list of row dicts, or
-    one per learner); snapshots: {update: {"q", "q_d", "kp", "sites"}} (arrays), or a list of S of those."""
+    one per learner); skipped: like n_failed, whether the last update was skipped;
+    snapshots: {update: {"q", "q_d", "kp", "sites"}} (arrays), or a list of S of those."""
     arrays = {f"theta_{g}": np.asarray(v) for g, v in state.theta.items()}
     arrays |= {f"elite_samples_{g}": np.asarray(v) for g, v in state.elite_samples.items()}
     arrays |= {name: np.asarray(getattr(state, name)) for name in _STATE}
@@ -30,7 +31,7 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed,
         prefix = f"snap{s}_" if per_learner else "snap_"
         arrays |= {f"{prefix}{u}_{k}": np.asarray(v) for u, snap in snaps.items() for k, v in snap.items()}
     updates = [sorted(int(u) for u in snaps) for snaps in (snapshots if per_learner else [snapshots])]
-    meta = {"config": config, "next_call": int(next_call), "n_failed": n_failed, "rows": rows,
+    meta = {"config": config, "next_call": int(next_call), "n_failed": n_failed, "skipped": skipped, "rows": rows,
             "snapshots": updates if per_learner else updates[0], "per_learner": per_learner}
     path = Path(directory) / FILE
     tmp = path.with_suffix(".npz.tmp")
@@ -63,4 +64,5 @@ def load(directory: Path) -> dict:
         snapshots = [{u: {k: data[f"snap{s}_{u}_{k}"] for k in fields} for u in ups} for s, ups in enumerate(meta["snapshots"])]
     else:
         snapshots = {u: {k: data[f"snap_{u}_{k}"] for k in fields} for u in meta["snapshots"]}
+    meta.setdefault("skipped", 0)
     return {**meta, "snapshots": snapshots, "key": data["key"], "state": state}

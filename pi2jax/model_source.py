@@ -24,8 +24,9 @@ def describe(source) -> str:
 
 
 def _first_line(err: Exception) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__
+    """MuJoCo's message on one line (its XML errors span several), at most 200 characters."""
+    text = " ".join(str(err).split())
+    return (text[:197] + "...") if len(text) > 200 else text or type(err).__name__
 
 
 def open_model(source) -> mujoco.MjModel:

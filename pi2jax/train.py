@@ -80,10 +80,10 @@ def _progress(u, total, cost, components, stream=sys.stderr, label="cost"):
     stream.flush()
 
 
-def _row(update, rollouts, cost, components, n_failed, wall):
+def _row(update, rollouts, cost, components, n_failed, skipped, wall):
     row = {"update": update, "rollouts": rollouts, "cost": float(cost)}
     row.update({f"cost_{k}": float(v) for k, v in components.items()})
-    row.update({"n_failed": int(n_failed), "wall_s": round(wall, 4)})
+    row.update({"n_failed": int(n_failed), "skipped": int(skipped), "wall_s": round(wall, 4)})
     return row
 
 
@@ -208,6 +208,7 @@ def main(argv=None) -> int:
         else:
             state, key = it.init(task), jax.random.PRNGKey(settings["seed"])
         start, n_failed, rows, snapshots = 0, [0] * n_seeds, [[] for _ in seeds], [{} for _ in seeds]
+        skipped = [0] * n_seeds
     else:
         fresh = it.init_seeds(task, n_seeds) if batched else it.init(task)
         loaded = ck["state"]
@@ -224,6 +225,7 @@ def main(argv=None) -> int:
         per = (lambda x: x) if batched else (lambda x: [x])
         start, n_failed, snapshots = ck["next_call"], per(ck["n_failed"]), per(ck["snapshots"])
         rows = [r[:start] for r in per(ck["rows"])]
+        skipped = per(ck["skipped"])
     # One learner: its roll-outs split over the devices; S learners: the learners split over them.
     mesh = rollout_mesh(n_seeds if batched else spec.n_rollouts + 1) if settings["engine"] == "mjx" else None
     step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None)
@@ -237,7 +239,7 @@ def main(argv=None) -> int:
     def save_checkpoint(next_call):
         pick = (lambda x: x) if batched else (lambda x: x[0])
         checkpoint.save(out, config=config, state=jax.device_get(state), key=key, next_call=next_call,
-                        n_failed=pick(n_failed), rows=pick(rows), snapshots=pick(snapshots))
+                        n_failed=pick(n_failed), skipped=pick(skipped), rows=pick(rows), snapshots=pick(snapshots))
 
     def split(key):
         if batched:
@@ -262,7 +264,7 @@ def main(argv=None) -> int:
             wall = time.perf_counter() - t0
             for s in range(n_seeds):
                 ms = learner(m, s)
-                rows[s].append(_row(u, u * spec.n_rollouts, ms.cost, ms.components, n_failed[s], wall))
+                rows[s].append(_row(u, u * spec.n_rollouts, ms.cost, ms.components, n_failed[s], skipped[s], wall))
             if u in wanted or u == updates or stop:
                 evaluation = jax.device_get(metrics.evaluation)
                 for s in range(n_seeds):
@@ -276,6 +278,10 @@ def main(argv=None) -> int:
                 _progress(u, updates, m.cost, m.components)
             if u < updates:
                 state, n_failed = new_state, [int(x) for x in np.atleast_1d(m.n_failed)]
+                skipped = [int(x) for x in np.atleast_1d(m.skipped)]
+                for s in np.flatnonzero(skipped):
+                    who = f" (seed {seeds[s]})" if batched else ""
+                    print(f"\nupdate {u + 1}{who}: every roll-out failed (NaN or inf cost); parameters left unchanged", file=sys.stderr)
                 if stop:
                     save_checkpoint(u + 1)
                     for s, d in enumerate(dirs):

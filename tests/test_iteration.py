@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from pi2jax import iteration as it
 from pi2jax.tasks import make_task
@@ -99,6 +100,7 @@ def test_failed_rollouts_are_counted_and_never_averaged_in():
         np.testing.assert_array_equal(np.asarray(s2.theta[g]), np.asarray(state.theta[g]))
 
 
+@pytest.mark.slow  # the same on a smaller task: tests/test_library_api.py
 def test_vmap_over_seeds_equals_loop(phantom_task):
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
     state = it.init(phantom_task)
@@ -112,6 +114,7 @@ def test_vmap_over_seeds_equals_loop(phantom_task):
         assert not np.allclose(np.asarray(batched_state.theta["traj"][0]), np.asarray(batched_state.theta["traj"][1]), atol=1e-1)
 
 
+@pytest.mark.slow  # the same through training.train on a smaller task: tests/test_library_api.py
 def test_scan_over_updates_equals_python_loop(phantom_task):
     keys = jax.random.split(jax.random.PRNGKey(4), 3)
     state0 = it.init(phantom_task)

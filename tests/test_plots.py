@@ -156,3 +156,12 @@ def test_end_effector_paths_validation(tmp_path):
         plots.end_effector_paths([("a", x, "wavy")], tmp_path / "c.png")
     assert plt.get_fignums() == []
     assert not list(tmp_path.iterdir())
+
+
+def test_learning_curve_over_seeds(tmp_path):
+    costs = np.array([[10.0, 5.0, 2.0], [12.0, 6.0, np.nan], [9.0, 4.0, 1.0]])
+    path = tmp_path / "seeds.png"
+    plots.learning_curve_seeds(np.arange(3), costs, path, title="t", seeds=[4, 5, 6])
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match="costs must be"):
+        plots.learning_curve_seeds(np.arange(4), costs, path)

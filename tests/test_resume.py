@@ -48,7 +48,7 @@ def test_resume_equals_the_uninterrupted_run(tmp_path):
 def test_a_signal_stops_after_the_update_and_the_run_resumes(tmp_path, sig):
     out = tmp_path / "run"
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    proc = subprocess.Popen([sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint", "--updates", "400",
+    proc = subprocess.Popen([sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint", "--updates", "150",
                              "--out", str(out), "--checkpoint-every", "50"], stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.time() + 300
     while not (out / checkpoint.FILE).exists() and time.time() < deadline:  # written before the first update
@@ -60,14 +60,14 @@ def test_a_signal_stops_after_the_update_and_the_run_resumes(tmp_path, sig):
     assert f"{signal.Signals(sig).name}: stopped after update" in err and "--resume" in err
     ck = checkpoint.load(out)
     done = ck["next_call"]
-    assert 0 < done < 400 and len(ck["rows"]) == done
+    assert 0 < done < 150 and len(ck["rows"]) == done
     assert len(history(out)) == done and (out / "learning_curve.png").exists()
     assert np.all(np.isfinite(ck["state"]["theta"]["traj"]))
     if sig == signal.SIGINT:  # resuming finishes the run exactly as an uninterrupted one
         r = cli("--resume", str(out), "--no-plots")
         assert r.returncode == 0, r.stderr
         straight = tmp_path / "straight"
-        assert cli("--task", "phantom_viapoint", "--updates", "400", "--out", str(straight), "--no-plots").returncode == 0
+        assert cli("--task", "phantom_viapoint", "--updates", "150", "--out", str(straight), "--no-plots").returncode == 0
         assert history(out) == history(straight) and same_policy(out, straight)
 
 

@@ -15,7 +15,7 @@ def test_two_cpu_devices_are_there():
 
 @pytest.mark.parametrize("n_rollouts", [3, 4])  # K + 1 = 4 divides over 2 devices, 5 needs padding
 def test_sharded_iteration_equals_unsharded(n_rollouts):
-    task = make_task("phantom_viapoint", n_rollouts=n_rollouts, n_elite=1)
+    task = make_task("examples.planar_dwell:make_task", n_rollouts=n_rollouts, n_elite=1, duration=0.6)  # compiles fast
     mesh = rollout_mesh(n_rollouts + 1)
     assert mesh is not None and mesh.size == 2
     state, key = it.init(task), jax.random.PRNGKey(7)

@@ -13,6 +13,7 @@ from pi2jax.tasks import make_task
     ({"gamma": 1.5}, "noise decay gamma must be in (0, 1]"),
     ({"n_rollouts": 1}, "n_rollouts must be >= 2"),
     ({"n_elite": -1}, "n_elite must be >= 0"),
+    ({"n_rollouts": 2, "n_elite": 3}, "n_elite = 3 exceeds n_rollouts = 2"),
 ])
 def test_bad_task_numbers_are_one_line_errors(overrides, message):
     with pytest.raises(ValueError) as err:
