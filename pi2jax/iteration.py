@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from pi2jax import dmp, gains
@@ -265,7 +266,12 @@ class CompiledIteration:
         # next call's input.) Inputs are placed before each call, so that an uncommitted first state and
         # the committed states returned later hit the same compiled function.
         replicated = None if mesh is None else jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
-        self._place = (lambda x: x) if mesh is None else (lambda x: jax.device_put(x, replicated))
+        if mesh is None:
+            self._place = lambda x: x
+        elif replicated.is_fully_addressable:
+            self._place = lambda x: jax.device_put(x, replicated)
+        else:  # a mesh over several hosts (jax.distributed): every process holds the same values
+            self._place = lambda x: jax.tree.map(lambda a: jax.make_array_from_process_local_data(replicated, np.asarray(a)), x)
         shardings = {} if mesh is None else dict(in_shardings=replicated, out_shardings=replicated)
         self.task, self._leaves = task, self._place(leaves)
         t0 = time.perf_counter()

@@ -72,6 +72,22 @@ def test_seeds_train_together_and_match_single_runs(tmp_path, capsys):
     np.testing.assert_allclose(a["kp"], b["kp"], rtol=1e-3, atol=1e-3)
 
 
+def test_seeds_resume_exactly(tmp_path, capsys):
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    common = ["--task", DWELL, "--seeds", "2", "--no-plots"]
+    assert run_cli([*common, "--updates", "3", "--out", str(straight)], capsys)[0] == 0
+    assert run_cli([*common, "--updates", "1", "--out", str(split)], capsys)[0] == 0
+    code, err = run_cli(["--resume", str(split), "--updates", "3", "--no-plots"], capsys)
+    assert code == 0 and "resumed at update 1" in err, err
+    for s in (0, 1):
+        strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+        assert strip(history(split / f"seed_{s}" / "history.csv")) == strip(history(straight / f"seed_{s}" / "history.csv"))
+        a, b = np.load(split / f"seed_{s}" / "policy.npz"), np.load(straight / f"seed_{s}" / "policy.npz")
+        assert all(np.array_equal(a[k], b[k]) for k in a.files)
+    code, err = run_cli(["--resume", str(split), "--seeds", "3"], capsys)
+    assert code == 2 and "seeds = 2, not 3" in err, err
+
+
 RIGGED = """
     import jax.numpy as jnp
     from examples import planar_dwell
