@@ -94,7 +94,7 @@ def make_task(n_rollouts: int = 6, n_elite: int = 2, duration: float = 1.0, sigm
     """The task, built by :func:`pi2jax.tasks.build.make`; the keywords are what ``--rollouts`` and
     ``--elites`` set, plus numbers to sweep. A shorter ``duration`` keeps the dwell window in place."""
     dt = 0.004
-    n = round(duration / dt)
+    n = build.n_steps(duration, dt, "planar_dwell")  # a one-line error for a bad duration
     task = build.make(
         name="planar_dwell", xml=MJCF, joints=JOINTS, sites=("tip",),
         start=START, goal=GOAL, duration=duration, dt=dt,
@@ -116,18 +116,17 @@ def main(argv=None) -> int:
     import time
     from pathlib import Path
 
-    import pi2jax  # noqa: F401  (XLA flags and CPU devices before JAX starts)
-    from pi2jax import _runtime
+    import pi2jax  # XLA flags and CPU devices before JAX starts
 
-    _runtime.enable_compilation_cache()
+    pi2jax.enable_compilation_cache()
     import jax
 
     from pi2jax import iteration as it
     from pi2jax import policy, replay, training
 
     p = argparse.ArgumentParser(prog="python examples/planar_dwell.py", description="pi2jax as a library, on a task of its own")
-    p.add_argument("--updates", type=int, default=40)
-    p.add_argument("--out", type=Path, default=Path("runs/planar_dwell_example"))
+    p.add_argument("--updates", type=int, default=40, help="PI² updates per run (default 40)")
+    p.add_argument("--out", type=Path, default=Path("runs/planar_dwell_example"), help="where policy.npz goes")
     args = p.parse_args(argv)
     if args.updates < 1:
         p.exit(2, "python examples/planar_dwell.py: error: --updates must be >= 1\n")

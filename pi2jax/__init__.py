@@ -4,5 +4,6 @@ Reproduces Buchli, Stulp, Theodorou, Schaal, "Learning Variable Impedance Contro
 """
 
 from pi2jax import _runtime  # noqa: F401  (XLA flags before JAX initialises)
+from pi2jax._runtime import enable_compilation_cache  # noqa: F401  (JAX's persistent cache, for your scripts)
 
 __version__ = "0.1.0"

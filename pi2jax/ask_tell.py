@@ -64,7 +64,8 @@ def init(theta: dict, n_steps: int, *, sigma2: dict, gamma=1.0, h=10.0, control_
 
 
 def ask(state: AskTellState, key: jax.Array, n_rollouts: int) -> dict:
-    """K parameter samples theta + eps, eps ~ N(0, sigma2 gamma^n) per group: {group: (K, D, B)}."""
+    """K parameter samples theta + eps, eps ~ N(0, sigma2 gamma^n) per group: {group: (K, D, B)}.
+    n_rollouts is a shape: under ``jax.jit`` make it static (``static_argnames="n_rollouts"``)."""
     keys = dict(zip(state.theta, jax.random.split(key, len(state.theta))))
     decay = state.gamma ** state.update.astype(state.gamma.dtype)
     return {g: th + jnp.sqrt(state.sigma2[g] * decay) * jax.random.normal(keys[g], (n_rollouts, *th.shape), th.dtype)

@@ -8,8 +8,8 @@ Conventions (all arrays, all pure functions, jit/vmap-safe):
 - parameters come in groups (``{"traj": (D, B), "gain": (D, B_K)}``); every group of every DOF
   shares one cost-to-go S and therefore one set of probabilities;
 - R = r I per group, with r a scalar (``control_weight[group]``);
-- a roll-out that is not ``valid`` or whose cost-to-go is NaN/inf gets probability 0 and is
-  counted in ``n_invalid``; it never enters a mean.
+- a roll-out that is not ``valid`` or whose cost-to-go is NaN/inf at any step gets probability 0
+  at every step and is counted in ``n_invalid``; it never enters a mean.
 """
 
 from __future__ import annotations
@@ -122,9 +122,10 @@ def pi2_update(theta, eps, basis, activations, state_costs, terminal_costs, cont
     """
     coef = jax.tree.map(noise_coefficients, basis, eps)
     S = cost_to_go(state_costs, terminal_costs, control_cost(theta, coef, basis, control_weight))
-    P = probabilities(S, h, valid)
+    # A roll-out with a non-finite cost anywhere is out at every step, not only before the bad step.
     ok = jnp.all(jnp.isfinite(S), axis=1)
     if valid is not None:
         ok = ok & jnp.asarray(valid, bool)
+    P = probabilities(S, h, ok)
     delta = jax.tree.map(lambda c, g, w: time_averaged_update(P, c, g, w), coef, basis, activations)
     return Pi2Result(delta, P, S, jnp.sum(~ok).astype(jnp.int32))

@@ -25,8 +25,9 @@ Project conventions on top of the paper:
     R^{-1} does not exist, but M does not depend on the scale of R when
     R = r I (the r cancels), so M is then built with R^{-1} replaced by I
     (the limit r -> 0); the control cost term is then exactly 0.
-  * A roll-out that is not valid, or whose S_{i,k} is NaN or +-inf, gets
-    P_{i,k} = 0 exactly and does not take part in the min / max at step i.
+  * A roll-out that is not valid, or whose S_{i,k} is NaN or +-inf at any
+    step i, gets P_{i,k} = 0 exactly at every step and takes no part in the
+    min / max.
   * If max == min over the remaining roll-outs at a step, P is uniform over
     those roll-outs (1/K when all are valid and finite).
   * If no roll-out remains at a step, all P at that step are 0.
@@ -143,7 +144,7 @@ def reference_pi2(theta, eps, basis, activations, state_costs, terminal_costs,
     # Probabilities with the automatic temperature.
     P = np.zeros((K, N))
     for i in range(N):
-        eligible = [k for k in range(K) if valid[k] and math.isfinite(S[k, i])]
+        eligible = [k for k in range(K) if valid[k] and all(math.isfinite(S[k, j]) for j in range(N))]
         if not eligible:
             continue  # all P at this step stay exactly 0
         s_min = min(S[k, i] for k in eligible)

@@ -75,7 +75,7 @@ def test_non_finite_rollouts_get_zero_probability_and_are_counted(bad):
     r = pi2_update(**x)
     assert int(r.n_invalid) == 2
     P = np.asarray(r.probabilities)
-    assert np.all(P[2] == 0) and np.all(P[1, :11] == 0)
+    assert np.all(P[2] == 0) and np.all(P[1] == 0)  # a NaN at step 10 rules roll-out 1 out at every step
     np.testing.assert_allclose(P.sum(axis=0), 1.0, rtol=1e-5)
     assert all(np.all(np.isfinite(np.asarray(d))) for d in r.delta.values())
     # the result equals the update over the remaining roll-outs alone
@@ -83,8 +83,9 @@ def test_non_finite_rollouts_get_zero_probability_and_are_counted(bad):
     sub = {**x, "eps": jax.tree.map(lambda e: e[keep], x["eps"]), "state_costs": x["state_costs"][keep],
            "terminal_costs": x["terminal_costs"][keep]}
     ref = pi2_update(**sub)
-    # steps after the NaN of roll-out 1 still include it, so compare only the all-excluded roll-out
-    np.testing.assert_allclose(P[keep][:, :11], np.asarray(ref.probabilities)[:, :11], rtol=1e-5)
+    np.testing.assert_allclose(P[keep], np.asarray(ref.probabilities), rtol=1e-5)
+    for g in ("traj", "gain"):
+        np.testing.assert_allclose(np.asarray(r.delta[g]), np.asarray(ref.delta[g]), rtol=1e-5, atol=1e-7)
 
 
 def test_all_rollouts_invalid_gives_zero_update():

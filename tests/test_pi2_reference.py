@@ -280,8 +280,7 @@ def test_reference_invalid_and_nonfinite_rules():
     out = reference_pi2(**c)
     P, S = out["probabilities"], out["cost_to_go"]
     assert np.all(P[3] == 0.0)                  # invalid
-    assert np.all(P[1, :16] == 0.0)             # NaN at step 15 -> S NaN, i <= 15
-    assert np.all(P[1, 16:] > 0.0)              # finite again later
+    assert np.all(P[1] == 0.0)                  # NaN at step 15 -> S NaN for i <= 15: out at every step
     assert np.all(np.isnan(S[1, :16])) and np.all(np.isfinite(S[1, 16:]))
     np.testing.assert_allclose(P.sum(axis=0), 1.0, rtol=1e-14)
     assert reference_n_invalid(c["state_costs"], c["terminal_costs"],

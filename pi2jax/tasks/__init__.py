@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
+import sys
 
 TASKS = {
     "phantom_viapoint": "pi2jax.tasks.phantom_viapoint:make_task",
@@ -25,14 +27,17 @@ def _known() -> str:
 
 
 def factory(name: str):
-    """The function that builds task ``name``: a key of ``TASKS`` or ``"module.path:function"``.
-    Raises ValueError with one line when it cannot be found."""
+    """The function that builds task ``name``: a key of ``TASKS`` or ``"module.path:function"``, the
+    module importable from ``sys.path`` or the current directory. Raises ValueError with one line when it
+    cannot be found."""
     target = TASKS.get(name, name)
     if ":" not in target:
         raise ValueError(f"unknown task {name!r}; {_known()}")
     module_name, _, func_name = target.partition(":")
     if not module_name or not func_name.isidentifier():
         raise ValueError(f"task {name!r} is not of the form module.path:function")
+    if "" not in sys.path and os.getcwd() not in sys.path:
+        sys.path.append(os.getcwd())  # as ``python -m`` does, also when called from a script elsewhere
     try:
         module = importlib.import_module(module_name)
     except Exception as err:  # ImportError, or the module's own error on import

@@ -54,6 +54,13 @@ def _check_numbers(name, *, sigma2_traj, sigma2_gain, gamma, dt, h, n_rollouts, 
             bad(f"cost weight {key!r} must be >= 0")
 
 
+def n_steps(duration: float, dt: float, name: str = "task") -> int:
+    """N = round(duration / dt) control steps; ValueError (one line) unless finite and N >= 2."""
+    if not (np.isfinite(duration) and np.isfinite(dt) and dt > 0 and duration >= 2 * dt):
+        raise ValueError(f"{name}: duration must be finite and at least two control periods, got {duration} s at dt = {dt} s")
+    return round(duration / dt)
+
+
 def make(
     *,
     name: str,
@@ -105,9 +112,7 @@ def make(
     if demo is None:
         if start is None or goal is None or duration is None:
             raise ValueError(f"{name}: give demo, or start, goal and duration")
-        if not (np.isfinite(duration) and np.isfinite(dt) and dt > 0 and duration >= 2 * dt):
-            raise ValueError(f"{name}: duration must be finite and at least two control periods, got {duration} s at dt = {dt} s")
-        demo = np.asarray(dmp.minimum_jerk(np.asarray(start, float), np.asarray(goal, float), round(duration / dt), dt).q)
+        demo = np.asarray(dmp.minimum_jerk(np.asarray(start, float), np.asarray(goal, float), n_steps(duration, dt, name), dt).q)
     demo = np.asarray(demo, float)
     if demo.ndim != 2 or demo.shape[0] < 2 or not np.all(np.isfinite(demo)):
         raise ValueError(f"{name}: the demonstration must be a finite (N, D) array with N >= 2, got shape {demo.shape}")
