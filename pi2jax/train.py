@@ -67,8 +67,9 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _progress(u, total, cost, components, stream=sys.stderr, label="cost"):
+def _progress(u, total, cost, components, stream=None, label="cost"):
     """A bar redrawn in place on a terminal; a line every tenth of the run in a log file."""
+    stream = sys.stderr if stream is None else stream  # looked up now: sys.stderr may have been replaced
     parts = " ".join(f"{k} {v:.3g}" for k, v in components.items())
     parts = f" ({parts})" if parts else ""
     if stream.isatty():

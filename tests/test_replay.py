@@ -20,18 +20,21 @@ def run(module, *args):
 
 
 @pytest.mark.parametrize("name", ["phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door"])
-def test_replayed_cost_is_within_10_percent_of_mjx(tmp_path, name):
+def test_replayed_cost_is_within_10_percent_of_mjx(tmp_path, capsys, name):
+    from pi2jax import train
+
     out = tmp_path / name
-    r = run("pi2jax.train", "--task", name, "--updates", "2", "--rollouts", "2", "--elites", "1", "--out", str(out), "--no-plots")
-    assert r.returncode == 0, r.stderr
-    r = run("pi2jax.replay", "--policy", str(out / "policy.npz"))
-    assert r.returncode == 0, r.stderr
-    diff = float(re.search(r"replay differs by ([-+0-9.]+) %", r.stdout).group(1))
-    assert abs(diff) <= 10.0, r.stdout
+    code = train.main(["--task", name, "--updates", "2", "--rollouts", "2", "--elites", "1", "--out", str(out), "--no-plots"])
+    assert code == 0, capsys.readouterr().err
+    capsys.readouterr()
+    assert replay.main(["--policy", str(out / "policy.npz")]) == 0
+    printed = capsys.readouterr().out
+    diff = float(re.search(r"replay differs by ([-+0-9.]+) %", printed).group(1))
+    assert abs(diff) <= 10.0, printed
     mjx = json.loads((out / "summary.json").read_text())
     for key in ("switch_flipped", "door_open"):  # success is the same in both engines
         if key in mjx:
-            assert re.search(rf"{key} {mjx[key]:.4g}\b", r.stdout), (key, mjx[key], r.stdout)
+            assert re.search(rf"{key} {mjx[key]:.4g}\b", printed), (key, mjx[key], printed)
 
 
 def test_replay_follows_the_numpy_pd_reference(phantom_task):
@@ -82,3 +85,9 @@ def test_render_writes_a_gif_or_says_why_not(tmp_path, capsys):
         assert code == 2 and "--render needs an OpenGL backend" in err and len(err.strip().splitlines()) == 1
     assert replay.main(["--policy", POLICY, "--render", str(tmp_path / "replay.mp4")]) == 2
     assert "give a file name ending in .gif" in capsys.readouterr().err
+
+
+def test_bad_policy_in_a_real_process(tmp_path):
+    r = run("pi2jax.replay", "--policy", str(tmp_path / "missing.npz"))
+    assert r.returncode == 2 and r.stderr.startswith("python -m pi2jax.replay: error: cannot read --policy")
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr

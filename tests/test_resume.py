@@ -28,17 +28,17 @@ def same_policy(a, b):
     return set(pa.files) == set(pb.files) and all(np.array_equal(pa[k], pb[k]) for k in pa.files)
 
 
-def test_resume_equals_the_uninterrupted_run(tmp_path):
+def test_resume_equals_the_uninterrupted_run(tmp_path, capsys):
     straight, split = tmp_path / "straight", tmp_path / "split"
-    common = ("--task", "phantom_viapoint", "--rollouts", "3", "--elites", "2", "--seed", "4", "--no-plots")
-    assert cli(*common, "--updates", "6", "--out", str(straight)).returncode == 0
-    assert cli(*common, "--updates", "3", "--out", str(split)).returncode == 0
-    r = cli("--resume", str(split), "--updates", "6", "--no-plots")
-    assert r.returncode == 0, r.stderr
-    assert "resumed at update 3" in r.stderr
+    common = ["--task", "phantom_viapoint", "--rollouts", "3", "--elites", "2", "--seed", "4", "--no-plots"]
+    assert train.main([*common, "--updates", "6", "--out", str(straight)]) == 0
+    assert train.main([*common, "--updates", "3", "--out", str(split)]) == 0
+    capsys.readouterr()
+    assert train.main(["--resume", str(split), "--updates", "6", "--no-plots"]) == 0
+    assert "resumed at update 3" in capsys.readouterr().err
     assert history(split) == history(straight) and len(history(split)) == 7  # bit for bit, wall time aside
     assert same_policy(split, straight)
-    # same seed, same configuration: the same files again
+    # same seed, same configuration, another process: the same files again
     again = tmp_path / "again"
     assert cli(*common, "--updates", "6", "--out", str(again)).returncode == 0
     assert history(again) == history(straight) and same_policy(again, straight)
