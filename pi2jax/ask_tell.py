@@ -63,12 +63,18 @@ def init(theta: dict, n_steps: int, *, sigma2: dict, gamma=1.0, h=10.0, control_
     )
 
 
+def decayed_variance(sigma2: dict, gamma: jax.Array, update: jax.Array) -> dict:
+    """sigma^2 gamma^n per group (Table 1). optax schedules need a Python decay rate; gamma is an array
+    here so that sweeping it does not recompile, so this is optax's exponential_decay by hand."""
+    return {g: s2 * gamma ** update.astype(gamma.dtype) for g, s2 in sigma2.items()}
+
+
 def ask(state: AskTellState, key: jax.Array, n_rollouts: int) -> dict:
     """K parameter samples theta + eps, eps ~ N(0, sigma2 gamma^n) per group: {group: (K, D, B)}.
     n_rollouts is a shape: under ``jax.jit`` make it static (``static_argnames="n_rollouts"``)."""
     keys = dict(zip(state.theta, jax.random.split(key, len(state.theta))))
-    decay = state.gamma ** state.update.astype(state.gamma.dtype)
-    return {g: th + jnp.sqrt(state.sigma2[g] * decay) * jax.random.normal(keys[g], (n_rollouts, *th.shape), th.dtype)
+    variance = decayed_variance(state.sigma2, state.gamma, state.update)
+    return {g: th + jnp.sqrt(variance[g]) * jax.random.normal(keys[g], (n_rollouts, *th.shape), th.dtype)
             for g, th in state.theta.items()}
 
 

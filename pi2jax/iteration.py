@@ -21,7 +21,7 @@ import optax
 
 from pi2jax import dmp, gains
 from pi2jax.native_engine import native_rollout
-from pi2jax.ask_tell import update_with_elites
+from pi2jax.ask_tell import decayed_variance, update_with_elites
 from pi2jax.rollout import Plan, Record, rollout
 from pi2jax.sharding import shard_rollouts
 from pi2jax.task import GROUPS, Task, start_angles
@@ -140,9 +140,19 @@ def evaluate(task: Task, theta: dict) -> Evaluation:
 
 
 def noise_variance(task: Task, update: jax.Array) -> dict:
-    """sigma^2 gamma^n per group (Table 1). optax schedules need a Python decay rate; gamma is an
-    array here so that sweeping it does not recompile, so this is optax's exponential_decay by hand."""
-    return {g: task.hyper.sigma2[g] * task.hyper.gamma ** update.astype(task.hyper.gamma.dtype) for g in GROUPS}
+    """sigma^2 gamma^n per group (Table 1): :func:`pi2jax.ask_tell.decayed_variance` of the task's numbers."""
+    return decayed_variance(task.hyper.sigma2, task.hyper.gamma, update)
+
+
+def policy_basis(task: Task) -> tuple[dict, dict]:
+    """The policy's basis g_t (for the projection M) and kernels w_{j,t} (for the time average) per group:
+    ({"traj": (N, B), "gain": (N, B_K)}, the same shapes). The DMP's forcing basis (Eq. 17) and the gain
+    schedule's normalised basis (Eq. 22) on the control grid."""
+    spec = task.spec
+    b_gain = _gain_basis(task)
+    basis = {"traj": jnp.asarray(dmp.forcing_basis(spec.dmp)), "gain": jnp.asarray(b_gain.psi)}
+    activations = {"traj": jnp.asarray(dmp.dmp_basis(spec.dmp).w), "gain": jnp.asarray(b_gain.w)}
+    return basis, activations
 
 
 def rollout_samples(task: Task, state: PI2State, key: jax.Array, variance: dict | None = None) -> dict:
@@ -180,9 +190,7 @@ def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Me
     q_new, phi_new = _totals(step, terminal)
 
     # New roll-outs first, then the elites of the previous update.
-    b_gain = _gain_basis(task)
-    basis = {"traj": jnp.asarray(dmp.forcing_basis(spec.dmp)), "gain": jnp.asarray(b_gain.psi)}
-    activations = {"traj": jnp.asarray(dmp.dmp_basis(spec.dmp).w), "gain": jnp.asarray(b_gain.w)}
+    basis, activations = policy_basis(task)
     elites = (state.elite_samples, state.elite_state_costs, state.elite_terminal_costs, state.elite_valid)
     delta, (elite_samples, elite_q, elite_phi, elite_valid), result, valid, finite = update_with_elites(
         state.theta, {g: rows[g][:n_new] for g in GROUPS}, q_new, phi_new, elites, basis, activations,

@@ -113,7 +113,6 @@ def main(argv=None) -> int:
 
     from pi2jax import model_source
     from pi2jax import policy as policy_file
-    from pi2jax.tasks import factory
 
     try:
         policy = policy_file.load(args.policy)
@@ -122,10 +121,6 @@ def main(argv=None) -> int:
     learned_on = str(policy["task"])
     ref = str(policy["task_ref"]) if "task_ref" in policy else learned_on
     name = args.task or ref
-    try:
-        factory(name)
-    except ValueError as err:
-        return error(str(err))
 
     import jax.numpy as jnp
 
@@ -133,7 +128,7 @@ def main(argv=None) -> int:
     from pi2jax.tasks import make_task
 
     try:
-        task = make_task(name)
+        task = make_task(name)  # an unknown task or module: the same one-line ValueError
     except (ValueError, FileNotFoundError) as err:
         return error(str(err))
     spec = task.spec
@@ -174,9 +169,9 @@ def main(argv=None) -> int:
     mjx_summary = args.policy.parent / "summary.json"
     if mjx_summary.is_file():
         mjx = json.loads(mjx_summary.read_text())
-        ref = mjx.get("cost_final")
-        if ref:
-            print(f"MJX evaluation cost (summary.json) {ref:.6g}; replay differs by {100 * (cost - ref) / ref:+.2f} %")
+        mjx_cost = mjx.get("cost_final")
+        if mjx_cost:
+            print(f"MJX evaluation cost (summary.json) {mjx_cost:.6g}; replay differs by {100 * (cost - mjx_cost) / mjx_cost:+.2f} %")
     return 0
 
 

@@ -212,13 +212,7 @@ def main(argv=None) -> int:
         skipped = [0] * n_seeds
     else:
         fresh = it.init_seeds(task, n_seeds) if batched else it.init(task)
-        loaded = ck["state"]
-        state = it.PI2State(theta={g: jnp.asarray(v) for g, v in loaded["theta"].items()},
-                            update=jnp.asarray(loaded["update"]),
-                            elite_samples={g: jnp.asarray(v) for g, v in loaded["elite_samples"].items()},
-                            elite_state_costs=jnp.asarray(loaded["elite_state_costs"]),
-                            elite_terminal_costs=jnp.asarray(loaded["elite_terminal_costs"]),
-                            elite_valid=jnp.asarray(loaded["elite_valid"]))
+        state = it.PI2State(**jax.tree.map(jnp.asarray, ck["state"]))  # its keys are PI2State's fields
         if jax.tree.structure(state) != jax.tree.structure(fresh) or any(
                 a.shape != b.shape for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(fresh))):
             return _error(f"the checkpoint in {out} does not fit task {spec.name} as configured")
@@ -261,15 +255,16 @@ def main(argv=None) -> int:
                 save_checkpoint(u)
             key, sub = split(key)
             new_state, metrics = step(state, sub)
+            stopping = bool(stop)  # read once: a signal arriving below must not find a stale evaluation
             m = jax.device_get(metrics._replace(evaluation=None))
             wall = time.perf_counter() - t0
             for s in range(n_seeds):
                 ms = learner(m, s)
                 rows[s].append(_row(u, u * spec.n_rollouts, ms.cost, ms.components, n_failed[s], skipped[s], wall))
-            if u in wanted or u == updates or stop:
+            if u in wanted or u == updates or stopping:
                 evaluation = jax.device_get(metrics.evaluation)
-                for s in range(n_seeds):
-                    if u in wanted:
+                if u in wanted:
+                    for s in range(n_seeds):
                         snapshots[s][u] = _snapshot(learner(evaluation, s))
                 if u == updates:
                     final = evaluation
@@ -283,7 +278,7 @@ def main(argv=None) -> int:
                 for s in np.flatnonzero(skipped):
                     who = f" (seed {seeds[s]})" if batched else ""
                     print(f"\nupdate {u + 1}{who}: every roll-out failed (NaN or inf cost); parameters left unchanged", file=sys.stderr)
-                if stop:
+                if stopping:
                     save_checkpoint(u + 1)
                     for s, d in enumerate(dirs):
                         _write_history(d / "history.csv", rows[s])

@@ -73,9 +73,7 @@ def test_ask_tell_on_the_tasks_rollouts_is_the_iteration(dwell):
     _, _, step, terminal = jax.vmap(it.simulate, in_axes=(None, 0))(dwell, samples)
     q, phi = sum(step.values()), sum(terminal.values())
     spec = dwell.spec
-    b_gain = dmp.basis(spec.n_basis_gain, spec.dmp.n_steps, spec.dmp.dt, spec.dmp.alpha_s)
-    basis = {"traj": jnp.asarray(dmp.forcing_basis(spec.dmp)), "gain": jnp.asarray(b_gain.psi)}
-    activations = {"traj": jnp.asarray(dmp.dmp_basis(spec.dmp).w), "gain": jnp.asarray(b_gain.w)}
+    basis, activations = it.policy_basis(dwell)
     at = ask_tell.init(state.theta, spec.dmp.n_steps, sigma2=dwell.hyper.sigma2, gamma=dwell.hyper.gamma,
                        h=dwell.hyper.h, n_elite=spec.n_elite)
     told, result = jax.jit(ask_tell.tell)(at, samples, q, phi, basis, activations)
