@@ -3,13 +3,19 @@
     python -m benchmarks.ablations                 # K = 64, 5 repetitions, about 3 minutes
     python -m benchmarks.ablations --rollouts 16
 
-Rows (MJX roll-outs of the task's initial policy, vmapped, timed alternately in one process):
+First table, what each change of pi2jax.physics.step buys (K + 1 noisy roll-outs of one iteration,
+vmapped and split over the devices as an iteration runs them), one change added per row:
+  mjx.step, mjx.Data carried   the plain MJX step, the whole mjx.Data as the scan's carry
+  mjx.step, State carried      only MuJoCo's state (time, qpos, qvel, act, warm start) carried
+  + idle solver skipped        no constraint solve while every constraint row is idle
+  + unrolled Cholesky          pi2jax.physics.step as the roll-outs use it
+Second table (MJX roll-outs of the task's initial policy, vmapped, timed alternately in one process):
   devices     1 JAX device against the roll-outs split over all of them (pi2jax.sharding)
   solver      the task model's solver settings against MuJoCo's defaults (iterations 100,
               ls_iterations 50), for the tasks with contact; trajectories compared as well
   limits      joint limits on (the model) against off, to show what the limit constraints cost
 The XLA flag --xla_cpu_use_fusion_emitters=false is not ablated here: without it the door model did
-not finish compiling in 17 minutes (DESIGN.md); set XLA_FLAGS yourself to try it on the arms.
+not finish compiling in 17 minutes (docs/performance.md); set XLA_FLAGS yourself to try it on the arms.
 """
 
 from __future__ import annotations
@@ -87,12 +93,76 @@ def ablate(task_name: str, k: int, reps: int) -> list[str]:
     return lines
 
 
+def step_changes(task_name: str, k: int, reps: int) -> list[str]:
+    """Rows of the first table: the roll-outs of one iteration with each change of the physics step."""
+    import jax
+    import jax.numpy as jnp
+
+    from pi2jax import iteration as it
+    from pi2jax import physics
+    from pi2jax.control import pd_torque
+    from pi2jax.rollout import Record
+    from pi2jax.sharding import rollout_mesh, shard_rollouts
+    from pi2jax.tasks import make_task
+
+    task = make_task(task_name, n_rollouts=k)
+    n = task.spec.dmp.n_steps
+    plans = jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(
+        task, it.rollout_samples(task, it.init(task), jax.random.PRNGKey(1)))
+    mesh = rollout_mesh(k + 1)
+
+    def variant(step, slim):
+        def one(task, plan):
+            w = task.spec.wiring
+            qi, di, ai = (jnp.array(x) for x in (w.qpos_idx, w.dof_idx, w.act_idx))
+
+            def body(carry, p):
+                d = physics.data_at(task.data, carry, task.data.ctrl) if slim else carry
+                q, qdot = d.qpos[qi], d.qvel[di]
+                tau = pd_torque(q, qdot, p.q_d, p.qd_d, p.kp, p.kd, jnp.zeros_like(q), task.hyper.tau_limit)
+                d_next = step(task.model, d.replace(ctrl=d.ctrl.at[ai].set(tau)))
+                record = Record(q, qdot, d.qpos, d.qvel, d_next.site_xpos[jnp.array(w.site_ids, dtype=jnp.int32)], tau)
+                return (physics.state_of(d_next) if slim else d_next), record
+
+            init = physics.state_of(task.data) if slim else task.data
+            return jax.lax.scan(body, init, plan)[1].q
+
+        batch = jax.vmap(one, in_axes=(None, 0))
+        return jax.jit(shard_rollouts(batch, mesh) if mesh is not None else batch).lower(task, plans).compile()
+
+    from functools import partial
+
+    variants = {
+        "mjx.step, mjx.Data carried": variant(physics.mjx.step, False),
+        "mjx.step, State carried": variant(physics.mjx.step, True),
+        "+ idle solver skipped": variant(partial(physics.step, unroll_cholesky=False), True),
+        "+ unrolled Cholesky (pi2jax.physics.step)": variant(physics.step, True),
+    }
+    results = _time({label: (lambda c=c: c(task, plans)) for label, c in variants.items()}, reps)
+    ref = np.asarray(variants["mjx.step, mjx.Data carried"](task, plans))
+    base = results["mjx.step, mjx.Data carried"]
+    lines = []
+    for label, sec in results.items():
+        dq = np.max(np.abs(np.asarray(variants[label](task, plans)) - ref))
+        lines.append(f"| {task_name} | {k} | {label} | {sec * 1e3:.0f} | {(k + 1) * n / sec:,.0f} | {base / sec:.2f} | {dq:.1e} |")
+    return lines
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.ablations", description=__doc__.splitlines()[0])
     p.add_argument("--tasks", nargs="+", default=["phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door"])
-    p.add_argument("--rollouts", type=int, default=64)
+    p.add_argument("--rollouts", type=int, default=64, help="K (default 64)")
     p.add_argument("--reps", type=int, default=5)
+    p.add_argument("--no-settings", action="store_true", help="only the first table")
     args = p.parse_args(argv)
+    print("| task | K | physics step | ms per batch | steps/s | speed-up | max abs q change [rad] |")
+    print("| --- | ---: | --- | ---: | ---: | ---: | ---: |")
+    for name in args.tasks:
+        for line in step_changes(name, args.rollouts, args.reps):
+            print(line, flush=True)
+    if args.no_settings:
+        return 0
+    print()
     print("| task | K | MJX setting | ms per batch | steps/s | speed-up vs 1 device | max abs qpos change |")
     print("| --- | ---: | --- | ---: | ---: | ---: | ---: |")
     for name in args.tasks:

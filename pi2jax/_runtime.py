@@ -4,7 +4,7 @@ XLA reads ``XLA_FLAGS`` once, when JAX initialises its CPU backend, so these mus
 environment before the first array is created. ``--xla_cpu_use_fusion_emitters=false``: with the
 default emitters a vmapped 7-DOF kinematic chain did not finish compiling in 17 minutes on a 2-core
 CPU (LLVM register allocation of one huge fusion); without them it compiles in seconds and the
-3-DOF arm runs 1.2-1.8x faster (measurements in ../DESIGN.md of the project's shared notes).
+3-DOF arm runs 1.2-1.8x faster (docs/performance.md).
 
 ``JAX_NUM_CPU_DEVICES``: one JAX CPU device per core (unless already set), so that the K roll-outs
 can be split over the cores (pi2jax/sharding.py); MJX on one CPU device uses about 1.3 cores.

@@ -161,40 +161,41 @@ def integrate(config: DMPConfig, theta: jax.Array, q0: jax.Array, goal: jax.Arra
     return Trajectory(q, qd, qdd)
 
 
-def fit(config: DMPConfig, q_demo: jax.Array, goal: jax.Array | None = None, ridge: float = 1e-10) -> jax.Array:
+def fit(config: DMPConfig, q_demo, goal=None, ridge: float = 1e-10) -> jax.Array:
     """Imitation: least-squares weights theta (D, B) that make :func:`integrate` reproduce q_demo.
 
     q_demo: (N, D) sampled at t_n. Velocities and accelerations are taken as the forward
     differences that the Euler integrator uses, so a basis rich enough reproduces the demo exactly:
     f_n = v'_n / tau - alpha (beta (g - q_n) - v_n), with v_n = (q_{n+1} - q_n) / (tau dt).
     goal: (D,), default q_demo[-1]. A DOF with g == q0 cannot be shaped (Eq. 16) and gets theta = 0.
+    Computed in NumPy (float64) on the host: it runs once, when a task is built, and compiles nothing.
     """
-    q_demo = jnp.asarray(q_demo)
+    q_demo = np.asarray(q_demo, float)
     tau, dt, a, bt = config.tau, config.dt, config.alpha, config.beta
     q0 = q_demo[0]
-    goal = q_demo[-1] if goal is None else jnp.asarray(goal)
-    q_ext = jnp.concatenate([q_demo, q_demo[-1:]], axis=0)
+    goal = q_demo[-1] if goal is None else np.asarray(goal, float)
+    q_ext = np.concatenate([q_demo, q_demo[-1:]], axis=0)
     v = (q_ext[1:] - q_ext[:-1]) / (tau * dt)  # (N, D)
-    v_ext = jnp.concatenate([v, jnp.zeros_like(v[:1])], axis=0)
+    v_ext = np.concatenate([v, np.zeros_like(v[:1])], axis=0)
     vdot = (v_ext[1:] - v_ext[:-1]) / dt
     f_target = vdot / tau - a * (bt * (goal - q_demo) - v)  # (N, D)
-    g = jnp.asarray(forcing_basis(config))  # (N, B)
-    gram = g.T @ g + ridge * jnp.eye(g.shape[1])
+    g = np.asarray(forcing_basis(config), float)  # (N, B)
+    gram = g.T @ g + ridge * np.eye(g.shape[1])
     span = goal - q0
-    shapeable = jnp.abs(span) > 1e-12
-    theta = jnp.linalg.solve(gram, g.T @ (f_target / jnp.where(shapeable, span, 1.0)[None, :])).T
-    return jnp.where(shapeable[:, None], theta, 0.0)
+    shapeable = np.abs(span) > 1e-12
+    theta = np.linalg.solve(gram, g.T @ (f_target / np.where(shapeable, span, 1.0)[None, :])).T
+    return jnp.asarray(np.where(shapeable[:, None], theta, 0.0))
 
 
-def minimum_jerk(q0: jax.Array, goal: jax.Array, n_steps: int, dt: float, duration: float | None = None) -> Trajectory:
+def minimum_jerk(q0, goal, n_steps: int, dt: float, duration: float | None = None) -> Trajectory:
     """Minimum-jerk trajectory (Flash & Hogan 1985, the paper's [42]) from q0 to goal.
 
     q(t) = q0 + (g - q0)(10 u^3 - 15 u^4 + 6 u^5), u = t / duration (default N dt), clipped to 1.
-    q0, goal: (D,). Returns a Trajectory of (N, D) arrays.
+    q0, goal: (D,). Returns a Trajectory of (N, D) NumPy arrays (float64; a demonstration, host-side).
     """
-    q0, goal = jnp.asarray(q0), jnp.asarray(goal)
+    q0, goal = np.asarray(q0, float), np.asarray(goal, float)
     T = n_steps * dt if duration is None else duration
-    u = jnp.clip(jnp.arange(n_steps) * dt / T, 0.0, 1.0)[:, None]
+    u = np.clip(np.arange(n_steps) * dt / T, 0.0, 1.0)[:, None]
     span = (goal - q0)[None, :]
     q = q0 + span * (10 * u**3 - 15 * u**4 + 6 * u**5)
     qd = span * (30 * u**2 - 60 * u**3 + 30 * u**4) / T

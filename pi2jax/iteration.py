@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from pi2jax import dmp, gains
+from pi2jax import dmp, exported, gains
 from pi2jax.native_engine import native_rollout
 from pi2jax.ask_tell import decayed_variance, update_with_elites
 from pi2jax.rollout import Plan, Record, rollout
@@ -248,10 +248,13 @@ class CompiledIteration:
     go through jit's C++ dispatch (an ahead-of-time ``Compiled`` object checks each of the ~240
     arguments in Python, another 1-2 ms).
     compile_s: seconds spent tracing, lowering and compiling (less with the persistent cache).
+    export_dir: a directory for the lowered iteration (:mod:`pi2jax.exported`, the ``mjx`` engine only):
+    a later process with the same task, code and devices loads it instead of tracing; ``from_export``
+    says whether this one did. None (default): trace every time.
     """
 
     def __init__(self, task: Task, mesh: jax.sharding.Mesh | None = None, key: jax.Array | None = None,
-                 n_seeds: int | None = None):
+                 n_seeds: int | None = None, export_dir=None):
         leaves, treedef = jax.tree.flatten(task)
         if n_seeds is None:
             step = functools.partial(iteration, mesh=mesh)
@@ -283,8 +286,18 @@ class CompiledIteration:
         shardings = {} if mesh is None else dict(in_shardings=replicated, out_shardings=replicated)
         self.task, self._leaves = task, self._place(leaves)
         t0 = time.perf_counter()
-        self._jit = jax.jit(run, **shardings)
-        self._jit.lower(self._leaves, *self._place(example)).compile()  # the jit's first call reuses it
+        args = (self._leaves, *self._place(example))
+        self._jit, self.from_export = jax.jit(run, **shardings), False
+        if export_dir is not None and task.spec.engine == "mjx":
+            devices = tuple(str(d) for d in (mesh.devices.flat if mesh is not None else jax.devices()[:1]))
+            key_ = exported.fingerprint(task, example, devices, label=f"iteration, seeds={n_seeds}")
+            lowered = exported.load(export_dir, key_)
+            self.from_export = lowered is not None
+            if lowered is None:
+                lowered = jax.export.export(self._jit)(*args)
+                exported.store(export_dir, key_, lowered)
+            self._jit = jax.jit(lowered.call, **shardings)  # the same program on a hit and on a miss
+        self._jit.lower(*args).compile()  # the jit's first call reuses it
         self.compile_s = time.perf_counter() - t0
 
     def __call__(self, state: PI2State, key: jax.Array) -> tuple[PI2State, Metrics]:

@@ -84,6 +84,7 @@ class PDActuatorModel:
         self.pool = mujoco.rollout.Rollout(nthread=self.n_threads)
         self.qpos_adr = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_TIME)
         self.lock = threading.Lock()
+        self._controls = {}  # (B, N, D) -> a reused (B, N, nu) control buffer (written under the lock)
 
     def limit(self, tau_limit) -> mujoco.MjModel:
         """The model with the joints' actuatorfrcrange at +-tau_limit (D,); it clamps the PD sum."""
@@ -91,10 +92,11 @@ class PDActuatorModel:
         self.model.jnt_actfrcrange[self.joint_ids] = np.stack([-lim, lim], axis=1)
         return self.model
 
-    def controls(self, plan: Plan) -> np.ndarray:
-        """(B, N, nu) controls of the PD actuators for plans of shape (B, N, D)."""
+    def controls(self, plan: Plan, out: np.ndarray | None = None) -> np.ndarray:
+        """(B, N, nu) controls of the PD actuators for plans of shape (B, N, D), written into ``out``
+        (zeros, of that shape) when given."""
         b, n, d = plan.q_d.shape
-        u = np.zeros((b, n, self.model.nu))
+        u = np.zeros((b, n, self.model.nu)) if out is None else out
         u[..., list(self.wiring.act_idx)] = plan.kp * plan.q_d + plan.kd * plan.qd_d
         u[..., self.nu0:self.nu0 + d] = plan.kp
         u[..., self.nu0 + d:self.nu0 + 2 * d] = plan.kd
@@ -116,9 +118,12 @@ class PDActuatorModel:
 
     def run(self, plan: Plan, qpos, qvel, time, warmstart, tau_limit):
         """All inputs with one leading batch axis B. Returns qpos (B, N, nq), qvel (B, N, nv), sites (B, N, S, 3),
-        each the state before the n-th step."""
+        each the state before the n-th step. Roll-outs that all start from one state (the usual case) get
+        that state once: ``mujoco.rollout`` tiles a batch of one."""
         m = self.model
         nq, nv, n = m.nq, m.nv, plan.q_d.shape[1]
+        same_start = all(np.all(x == x[:1]) for x in (qpos, qvel, time, warmstart))
+        starts = (qpos[:1], qvel[:1], time[:1]) if same_start else (qpos, qvel, time)
         with self.lock:
             limits = np.unique(tau_limit, axis=0)
             if len(limits) == 1:
@@ -126,9 +131,12 @@ class PDActuatorModel:
             else:  # vmapped over torque limits: one model per distinct limit
                 copies = {tuple(lim): self._limited_copy(lim) for lim in limits}
                 model = [copies[tuple(row)] for row in tau_limit]
+            controls = self._controls.get(plan.q_d.shape)
+            if controls is None:
+                controls = self._controls[plan.q_d.shape] = np.zeros((*plan.q_d.shape[:2], m.nu))
             state, sensordata = self.pool.rollout(
-                model, self.datas, self.initial_states(qpos, qvel, time),
-                self.controls(plan), nstep=n, initial_warmstart=warmstart,
+                model, self.datas, self.initial_states(*starts), self.controls(plan, controls), nstep=n,
+                initial_warmstart=warmstart[:1] if same_start else warmstart,
             )
         q_all = np.concatenate([qpos[:, None], state[:, :-1, self.qpos_adr:self.qpos_adr + nq]], axis=1)
         v_all = np.concatenate([qvel[:, None], state[:, :-1, self.qpos_adr + nq:self.qpos_adr + nq + nv]], axis=1)

@@ -13,10 +13,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from pi2jax._runtime import import_mjx
+from pi2jax import physics
 from pi2jax.control import pd_torque
-
-mjx = import_mjx()
 
 
 @dataclass(frozen=True)
@@ -61,28 +59,52 @@ class Record(NamedTuple):
     torque: jax.Array
 
 
+class Carry(NamedTuple):
+    """What a roll-out's ``lax.scan`` carries from one control step to the next.
+
+    state: MuJoCo's physics state (:class:`pi2jax.physics.State`); bias: (D,) the controlled joints'
+    Coriolis and gravity forces less gravcomp, from the last step's forward pass (the "bias"
+    feed-forward, one control period old, as on a robot)."""
+
+    state: physics.State
+    bias: jax.Array
+
+
+def initial_carry(data, wiring: Wiring) -> Carry:
+    """The :class:`Carry` at ``data`` (an ``mjx.Data`` whose forward pass has been computed)."""
+    return Carry(physics.state_of(data), _bias(data, wiring))
+
+
+def _bias(data, wiring: Wiring) -> jax.Array:
+    return (data.qfrc_bias - data.qfrc_gravcomp)[jnp.array(wiring.dof_idx)]
+
+
+def control_step(model, template, carry: Carry, plan_t: Plan, wiring: Wiring, tau_limit: jax.Array):
+    """One control period: the PD torque of Eq. 20 at the carried state, then the physics step(s).
+
+    template: the ``mjx.Data`` the roll-out started from (its non-state fields stay fixed); plan_t:
+    one row of a :class:`Plan`, (D,) each. Returns (the next :class:`Carry`, this step's
+    :class:`Record` row): a ``lax.scan`` body once ``model``, ``template`` and the rest are bound.
+    """
+    data = physics.data_at(template, carry.state, template.ctrl)
+    q, qdot = data.qpos[jnp.array(wiring.qpos_idx)], data.qvel[jnp.array(wiring.dof_idx)]
+    ff = carry.bias if wiring.feedforward == "bias" else jnp.zeros_like(q)
+    tau = pd_torque(q, qdot, plan_t.q_d, plan_t.qd_d, plan_t.kp, plan_t.kd, ff, tau_limit)
+    d_next = physics.step(model, data.replace(ctrl=data.ctrl.at[jnp.array(wiring.act_idx)].set(tau)))
+    sites = d_next.site_xpos[jnp.array(wiring.site_ids, dtype=jnp.int32)]  # the step's forward pass: the state at t_n
+    for _ in range(wiring.n_substeps - 1):
+        d_next = physics.step(model, d_next)
+    return Carry(physics.state_of(d_next), _bias(d_next, wiring)), Record(q, qdot, data.qpos, data.qvel, sites, tau)
+
+
 def rollout(model, data, plan: Plan, wiring: Wiring, tau_limit: jax.Array) -> Record:
     """Run the PD law of Eq. 20 along ``plan`` from ``data`` (an ``mjx.Data``).
 
-    model: ``mjx.Model``; tau_limit: (D,) torque limits. Returns a :class:`Record`.
+    model: ``mjx.Model``; plan: (N, D) each; tau_limit: (D,) torque limits. Returns a :class:`Record`.
+    The physics is :func:`pi2jax.physics.step`: ``mjx.step`` without the work a roll-out does not need.
     """
-    qpos_idx = jnp.array(wiring.qpos_idx)
-    dof_idx = jnp.array(wiring.dof_idx)
-    act_idx = jnp.array(wiring.act_idx)
-    site_ids = jnp.array(wiring.site_ids, dtype=jnp.int32)
+    def body(carry, plan_t: Plan):
+        return control_step(model, data, carry, plan_t, wiring, tau_limit)
 
-    def control_step(d, plan_t: Plan):
-        q, qdot = d.qpos[qpos_idx], d.qvel[dof_idx]
-        # bias = Coriolis + gravity, less what body gravcomp already cancels passively
-        ff = (d.qfrc_bias - d.qfrc_gravcomp)[dof_idx] if wiring.feedforward == "bias" else jnp.zeros_like(q)
-        tau = pd_torque(q, qdot, plan_t.q_d, plan_t.qd_d, plan_t.kp, plan_t.kd, ff, tau_limit)
-        d_next = d.replace(ctrl=d.ctrl.at[act_idx].set(tau))
-        qpos, qvel = d.qpos, d.qvel
-        d_next = mjx.step(model, d_next)
-        sites = d_next.site_xpos[site_ids]  # kinematics of the step's forward pass: the state at t_n
-        for _ in range(wiring.n_substeps - 1):
-            d_next = mjx.step(model, d_next)
-        return d_next, Record(q, qdot, qpos, qvel, sites, tau)
-
-    _, record = jax.lax.scan(control_step, data, plan)
+    _, record = jax.lax.scan(body, initial_carry(data, wiring), plan)
     return record

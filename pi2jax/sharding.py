@@ -30,7 +30,7 @@ def shard_rollouts(batch_fn, mesh: Mesh):
     K need not divide by the device count: the last sample is repeated to fill and its copies are
     dropped. Every output has the leading axis K."""
     n_dev = mesh.shape[AXIS]
-    # check_vma=False: shard_map's replication check rejects MJX's step (DESIGN.md); nothing here
+    # check_vma=False: shard_map's replication check rejects MJX's step; nothing here
     # communicates across devices, so there is nothing for it to check
     sharded = jax.shard_map(batch_fn, mesh=mesh, in_specs=(PartitionSpec(), PartitionSpec(AXIS)),
                             out_specs=PartitionSpec(AXIS), check_vma=False)

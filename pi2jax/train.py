@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import signal
 import sys
 import time
@@ -173,7 +174,7 @@ def main(argv=None) -> int:
     except ValueError as err:
         return _error(str(err))
 
-    _runtime.enable_compilation_cache()
+    export_dir = os.path.join(_runtime.enable_compilation_cache(), "exported")
     import jax
     import jax.numpy as jnp
 
@@ -223,13 +224,14 @@ def main(argv=None) -> int:
         skipped = per(ck["skipped"])
     # One learner: its roll-outs split over the devices; S learners: the learners split over them.
     mesh = rollout_mesh(n_seeds if batched else spec.n_rollouts + 1) if settings["engine"] == "mjx" else None
-    step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None)
+    step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None, export_dir=export_dir)
     compile_s = time.perf_counter() - t_start
     devices = f"{mesh.size} devices" if mesh is not None else "1 device" if settings["engine"] == "mjx" else "MuJoCo C engine"
     resumed = "" if ck is None else f", resumed at update {start}"
     learners = f", {n_seeds} seeds ({seeds[0]}-{seeds[-1]})" if batched else ""
     print(f"{spec.name}: K = {spec.n_rollouts} new + {spec.n_elite} elite roll-outs, N = {spec.dmp.n_steps} steps, "
-          f"{updates} updates{learners}, {settings['engine']} ({devices}){resumed}; compiled in {compile_s:.1f} s", file=sys.stderr)
+          f"{updates} updates{learners}, {settings['engine']} ({devices}){resumed}; compiled in {compile_s:.1f} s"
+          f"{' (lowered iteration from the cache)' if step.from_export else ''}", file=sys.stderr)
 
     def save_checkpoint(next_call):
         pick = (lambda x: x) if batched else (lambda x: x[0])

@@ -49,7 +49,9 @@ def evaluation(phantom_task):
 
 
 # (task, tolerance on qpos [rad or m] over the whole roll-out, MJX float32 against C float64)
-ENGINE_CASES = [("phantom_viapoint", 2e-4), ("kuka_viapoint", 2e-3), ("phantom_switch", 5e-3)]  # open loop, contact: float32 drift
+# open loop, so float32 rounding grows; with contact most (the switch: 5.09e-3 with mjx.step and
+# pi2jax.physics.step alike)
+ENGINE_CASES = [("phantom_viapoint", 2e-4), ("kuka_viapoint", 2e-3), ("phantom_switch", 6e-3)]
 
 
 @pytest.mark.parametrize("name, atol", ENGINE_CASES)

@@ -38,3 +38,26 @@ def test_benchmark_writes_json_markdown_and_plot(tmp_path):
     assert floor["ratio_to_c-floor"] == 1.0 and floor["steps_per_s"] > 0
     assert "| phantom_viapoint | 2 | c-floor |" in js.with_suffix(".md").read_text()
     assert js.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_profile_prefixes_add_up_to_the_physics_step(phantom_task):
+    """benchmarks.profile times prefixes of pi2jax.physics.step: its last prefix, with Euler integration,
+    is the step itself."""
+    from mujoco.mjx._src import forward
+
+    from benchmarks import profile
+    from pi2jax import physics
+    from pi2jax.small_linalg import unrolled_cholesky
+
+    name, solver_prefix, _ = profile._stages()[-1]
+    assert name == "solver"
+
+    def via_prefix(m, d):
+        d = solver_prefix(m, d)
+        with unrolled_cholesky():
+            return forward.euler(m, d)
+
+    a = jax.jit(via_prefix)(phantom_task.model, phantom_task.data)
+    b = jax.jit(physics.step)(phantom_task.model, phantom_task.data)
+    np.testing.assert_allclose(a.qvel, b.qvel, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(a.qpos, b.qpos, rtol=1e-6, atol=1e-9)

@@ -77,7 +77,11 @@ def start_state(m: mujoco.MjModel, wiring: Wiring, q0, qpos=None) -> tuple:
 def _uncommitted(tree):
     """The same pytree with arrays not pinned to device 0 (``put_model`` commits them), so that a jit
     with a multi-device mesh (pi2jax.sharding) can replicate them."""
-    return jax.tree.map(lambda x: jnp.asarray(np.asarray(x)) if isinstance(x, jax.Array) else x, tree)
+    leaves, treedef = jax.tree.flatten(tree)
+    host = [np.asarray(x) if isinstance(x, jax.Array) else x for x in leaves]
+    arrays = jax.device_put([x for x in host if isinstance(x, np.ndarray)])  # one transfer, uncommitted
+    it = iter(arrays)
+    return jax.tree.unflatten(treedef, [next(it) if isinstance(x, np.ndarray) else x for x in host])
 
 
 def critical_xi(m: mujoco.MjModel, wiring: Wiring, q0, qpos=None) -> np.ndarray:

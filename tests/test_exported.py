@@ -1,0 +1,58 @@
+"""The lowered iteration kept on disk (pi2jax.exported) gives the traced iteration's results."""
+
+import jax
+import numpy as np
+
+from pi2jax import exported
+from pi2jax import iteration as it
+from pi2jax.sharding import rollout_mesh
+from pi2jax.tasks import make_task
+
+
+def _three_updates(step, task):
+    state, key = it.init(task), jax.random.PRNGKey(0)
+    for _ in range(3):
+        key, sub = jax.random.split(key)
+        state, metrics = step(state, sub)
+    return jax.device_get((state, metrics.cost))
+
+
+def test_a_loaded_iteration_equals_the_traced_one_and_a_bad_cache_is_rebuilt(tmp_path):
+    task = make_task("examples.planar_dwell:make_task", duration=0.2)
+    mesh = rollout_mesh(task.spec.n_rollouts + 1)
+    traced = it.CompiledIteration(task, mesh)
+    first = it.CompiledIteration(task, mesh, export_dir=tmp_path)  # traces, stores
+    second = it.CompiledIteration(task, mesh, export_dir=tmp_path)  # loads
+    assert not first.from_export and second.from_export
+    assert len(list(tmp_path.glob("*.exported"))) == 1 and not list(tmp_path.glob(".*"))
+    want = _three_updates(traced, task)
+    for step in (first, second):
+        got = _three_updates(step, task)
+        for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
+            np.testing.assert_array_equal(a, b)
+    # a corrupt file is traced again and rewritten; an unwritable directory only costs the tracing
+    (path,) = tmp_path.glob("*.exported")
+    path.write_bytes(b"not a serialised function")
+    assert not it.CompiledIteration(task, mesh, export_dir=tmp_path).from_export
+    assert exported.load(tmp_path, path.stem) is not None
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    assert not it.CompiledIteration(task, mesh, export_dir=blocked / "sub").from_export
+
+
+def test_the_fingerprint_follows_what_shapes_the_function(tmp_path):
+    task = make_task("examples.planar_dwell:make_task", duration=0.2)
+    example = (it.init(task), jax.random.PRNGKey(0))
+    key = exported.fingerprint(task, example, ("cpu:0",))
+    assert key == exported.fingerprint(make_task("examples.planar_dwell:make_task", duration=0.2), example, ("cpu:0",))
+    other_k = make_task("examples.planar_dwell:make_task", duration=0.2, n_rollouts=3)
+    other_n = make_task("examples.planar_dwell:make_task", duration=0.3)
+    assert key != exported.fingerprint(other_k, (it.init(other_k), example[1]), ("cpu:0",))
+    assert key != exported.fingerprint(other_n, (it.init(other_n), example[1]), ("cpu:0",))
+    assert key != exported.fingerprint(task, example, ("cpu:0", "cpu:1"))
+    # tunable numbers are inputs, not part of the program: same fingerprint
+    louder = task.replace(hyper=task.hyper._replace(h=task.hyper.h * 2))
+    assert key == exported.fingerprint(louder, example, ("cpu:0",))
+    # a model whose static structure differs (another solver iteration count) is another program
+    opt = task.model.opt.replace(iterations=task.model.opt.iterations + 1)
+    assert key != exported.fingerprint(task.replace(model=task.model.replace(opt=opt)), example, ("cpu:0",))

@@ -1,0 +1,122 @@
+"""pi2jax.physics.step against mjx.step and MuJoCo's C mj_step: the speed changes keep the physics."""
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import mujoco
+import numpy as np
+import pytest
+
+from pi2jax import iteration as it
+from pi2jax import physics, small_linalg
+from pi2jax.sharding import rollout_mesh, shard_rollouts
+from pi2jax.tasks import make_task
+from test_rollout import c_pd_loop
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 6, 8, 12])
+def test_unrolled_cholesky_solves_like_numpy(n):
+    rng = np.random.default_rng(n)
+    a = rng.normal(size=(4, n, n))
+    a = a @ np.swapaxes(a, 1, 2) + n * np.eye(n)
+    b = rng.normal(size=(4, n))
+    u = small_linalg.cholesky_upper(jnp.asarray(a, jnp.float64) if jax.config.x64_enabled else jnp.asarray(a))
+    np.testing.assert_allclose(np.swapaxes(u, 1, 2) @ u, a, rtol=1e-4, atol=1e-4)
+    assert np.all(np.tril(np.asarray(u), -1) == 0)
+    x = small_linalg.cho_solve_upper(u, jnp.asarray(b))
+    np.testing.assert_allclose(x, np.linalg.solve(a, b[..., None])[..., 0], rtol=1e-3, atol=1e-4)
+
+
+def test_the_unrolled_cholesky_is_scoped_to_the_block():
+    before = jsl.cho_factor, jsl.cho_solve
+    with small_linalg.unrolled_cholesky(), small_linalg.unrolled_cholesky():
+        assert jsl.cho_factor is not before[0]
+    assert (jsl.cho_factor, jsl.cho_solve) == before
+    with pytest.raises(RuntimeError), small_linalg.unrolled_cholesky():
+        raise RuntimeError("inside")
+    assert (jsl.cho_factor, jsl.cho_solve) == before
+
+
+def _at_limit(task, joint: int, beyond: float):
+    """The task's start data with controlled joint ``joint`` ``beyond`` rad past its upper limit."""
+    m = mujoco.MjModel.from_xml_path(task.spec.model_file)
+    j = int(m.dof_jntid[task.spec.wiring.dof_idx[joint]])
+    qpos = task.data.qpos.at[task.spec.wiring.qpos_idx[joint]].set(float(m.jnt_range[j, 1]) + beyond)
+    return task.data.replace(qpos=qpos, qvel=task.data.qvel.at[task.spec.wiring.dof_idx[joint]].set(1.0))
+
+
+def test_step_equals_mjx_step_with_and_without_an_active_limit(phantom_task):
+    from pi2jax.physics import mjx
+
+    for data in (phantom_task.data, _at_limit(phantom_task, 1, 0.01)):
+        ours = jax.jit(physics.step)(phantom_task.model, data)
+        theirs = jax.jit(mjx.step)(phantom_task.model, data)
+        np.testing.assert_allclose(ours.qvel, theirs.qvel, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(ours.qpos, theirs.qpos, rtol=1e-6, atol=1e-7)
+    # the limit is felt: the solver ran where it had to
+    free = jax.jit(physics.step)(phantom_task.model, phantom_task.data)
+    limited = jax.jit(physics.step)(phantom_task.model, _at_limit(phantom_task, 1, 0.01))
+    assert float(jnp.abs(limited.qfrc_constraint).max()) > 0 and float(jnp.abs(free.qfrc_constraint).max()) == 0
+
+
+def test_a_batch_with_one_rollout_at_a_limit_equals_one_at_a_time(phantom_task):
+    """vmap makes one decision for the batch: the solver runs for all when one roll-out needs it;
+    each roll-out still equals its own unbatched step, limited or not."""
+    datas = [phantom_task.data, _at_limit(phantom_task, 1, 0.01), phantom_task.data]
+    batch = jax.tree.map(lambda *x: jnp.stack(x), *datas)
+    stepped = jax.jit(jax.vmap(physics.step, in_axes=(None, 0)))(phantom_task.model, batch)
+    free_batch = jax.jit(jax.vmap(physics.step, in_axes=(None, 0)))(phantom_task.model, jax.tree.map(lambda x: x[::2], batch))
+    for i, d in enumerate(datas):
+        one = jax.jit(physics.step)(phantom_task.model, d)
+        np.testing.assert_allclose(stepped.qvel[i], one.qvel, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(free_batch.qvel, stepped.qvel[::2], rtol=1e-5, atol=1e-6)
+    assert float(jnp.abs(stepped.qfrc_constraint[1]).max()) > 0
+
+
+def test_derivatives_through_the_step_equal_mjx_step(phantom_task):
+    """Forward-mode derivatives (MJX's solver is a while loop, so reverse mode works only for models
+    without constraint rows, as with mjx.step) equal those of mjx.step, with and without a limit."""
+    from pi2jax.physics import mjx
+
+    for data in (phantom_task.data, _at_limit(phantom_task, 1, 0.01)):
+        def speed(step, q, data=data):
+            return step(phantom_task.model, data.replace(qpos=q)).qvel
+
+        tangent = jnp.ones_like(data.qpos)
+        ours = jax.jit(lambda q: jax.jvp(lambda x: speed(physics.step, x), (q,), (tangent,))[1])(data.qpos)
+        theirs = jax.jit(lambda q: jax.jvp(lambda x: speed(mjx.step, x), (q,), (tangent,))[1])(data.qpos)
+        np.testing.assert_allclose(ours, theirs, rtol=1e-4, atol=1e-6)
+        assert np.any(np.asarray(ours) != 0)
+
+
+# (task, tolerance on the controlled joints' angles [rad] over the whole roll-out): MJX in float32
+# against MuJoCo's C mj_step in float64, both closing the same PD law. Contact and static friction
+# amplify float32 rounding: on the door one of these noisy roll-outs ends 0.098 rad from C in its last
+# 70 ms, with pi2jax.physics.step and with mjx.step alike (the hand slips on the door at another step).
+TRAJECTORY_TOLERANCE = [("phantom_viapoint", 5e-4), ("kuka_viapoint", 5e-3), ("phantom_switch", 5e-3),
+                        ("cbi_door", 0.12)]
+
+
+@pytest.mark.parametrize("name, atol", TRAJECTORY_TOLERANCE)
+def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
+    """The roll-outs exactly as an iteration runs them (K noisy samples and the evaluation, vmapped and
+    split over the devices) against the NumPy PD law around C's mj_step, roll-out by roll-out. On the
+    door, whose tolerance is wide, also against the same roll-outs with the plain mjx.step (to 1e-4 rad):
+    the distance from C is MJX's own, not the speed changes'."""
+    task = make_task(name, n_rollouts=5)  # every task's elites fit in 5
+    rows = it.rollout_samples(task, it.init(task), jax.random.PRNGKey(3))
+    batch = jax.vmap(it.simulate, in_axes=(None, 0))
+    mesh = rollout_mesh(6)
+    if mesh is not None:
+        batch = shard_rollouts(batch, mesh)
+    plans, records, _, _ = jax.device_get(jax.jit(batch)(task, rows))
+    if name == "cbi_door":
+        monkeypatch.setattr(physics, "step", physics.mjx.step)
+        plain = jax.device_get(jax.jit(batch)(task, rows)[1])
+    for k in range(6):
+        plan = jax.tree.map(lambda x: np.asarray(x[k], float), plans)
+        c = c_pd_loop(task, plan)
+        np.testing.assert_allclose(records.q[k], c, atol=atol)
+        if name == "cbi_door":
+            np.testing.assert_allclose(records.q[k], plain.q[k], atol=1e-4)
+            assert np.max(np.abs(records.q[k] - c)) <= np.max(np.abs(plain.q[k] - c)) + 1e-4
