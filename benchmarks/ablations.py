@@ -66,9 +66,9 @@ def ablate(task_name: str, k: int, reps: int) -> list[str]:
 
     from pi2jax import iteration as it
     from pi2jax.sharding import rollout_mesh, shard_rollouts
-    from pi2jax.tasks import make_task
+    from benchmarks.throughput import task_with_rollouts
 
-    task = make_task(task_name, n_rollouts=k)
+    task = task_with_rollouts(task_name, k)
     n = task.spec.dmp.n_steps
     params = jax.tree.map(lambda x: jnp.broadcast_to(x, (k, *x.shape)), task.theta0)
     batch = jax.vmap(it.simulate, in_axes=(None, 0))
@@ -103,9 +103,9 @@ def step_changes(task_name: str, k: int, reps: int) -> list[str]:
     from pi2jax.control import pd_torque
     from pi2jax.rollout import Record
     from pi2jax.sharding import rollout_mesh, shard_rollouts
-    from pi2jax.tasks import make_task
+    from benchmarks.throughput import task_with_rollouts
 
-    task = make_task(task_name, n_rollouts=k)
+    task = task_with_rollouts(task_name, k)
     n = task.spec.dmp.n_steps
     plans = jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(
         task, it.rollout_samples(task, it.init(task), jax.random.PRNGKey(1)))

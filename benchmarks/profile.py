@@ -8,7 +8,8 @@ N steps, vmapped, split over the CPU's JAX devices, one ``lax.scan`` over time) 
 prefix of the physics step's pipeline, from an empty scan body to the whole iteration; a stage's cost is
 the difference between its row and the row before. Every prefix advances the positions (q += dt qdot),
 so that nothing is loop-invariant, and adds 0 x the sum of its last output to the time, so that nothing
-is dead code. The differences are estimates: XLA fuses across stage boundaries. Rows:
+is dead code. The differences are estimates: XLA fuses across stage boundaries, and the prefixes move
+the state by q += dt qdot instead of the dynamics. Rows:
 
   scan          the loop alone: carry MuJoCo's state (pi2jax.physics.State), advance q
   kinematics    + forward kinematics (body, joint, site frames)
@@ -23,7 +24,8 @@ is dead code. The differences are estimates: XLA fuses across stage boundaries. 
   iteration     + sampling, PI² weighting and update, elites, evaluation: ``CompiledIteration``
 
 Times are the fastest of the repetitions (the least disturbed by other work on the machine). Also
-times the iteration's trace, lowering and XLA compilation (without the persistent cache). Prints
+times the iteration's trace, lowering and XLA compilation (without the persistent cache), and counts the
+kernels XLA compiled for the scan of the whole step (the "integration" row's program). Prints
 Markdown tables and writes nothing else.
 """
 
@@ -58,6 +60,8 @@ def _stages():
     (mujoco-mjx's own stage functions); the witness is the stage's last output, kept live."""
     from mujoco.mjx._src import collision_driver, constraint, forward, smooth
 
+    import jax.numpy as jnp
+
     from pi2jax import physics
     from pi2jax.small_linalg import unrolled_cholesky
 
@@ -84,10 +88,17 @@ def _stages():
         d = velocity(m, d)
         return physics.constraint_solve(m, d) if d._impl.efc_J.size else d.replace(qacc=d.qacc_smooth)
 
-    return [("scan", lambda m, d: d, lambda d: d.qpos), ("kinematics", kinematics, lambda d: d.xpos),
-            ("inertia", inertia, lambda d: d._impl.crb), ("factor", factor, lambda d: d._impl.qLD),
-            ("constraints", constraints, lambda d: d._impl.efc_J), ("velocity", velocity, lambda d: d.qacc_smooth),
-            ("solver", solve, lambda d: d.qacc)]
+    stages = [("scan", lambda m, d: d, lambda d: d.qpos), ("kinematics", kinematics, lambda d: d.xpos),
+              ("inertia", inertia, lambda d: d._impl.crb), ("factor", factor, lambda d: d._impl.qLD),
+              ("constraints", constraints, lambda d: d._impl.efc_J), ("velocity", velocity, lambda d: d.qacc_smooth),
+              ("solver", solve, lambda d: d.qacc)]
+    # a stage's witness sums its own last output and every earlier stage's, so that no earlier stage is
+    # dead code even where a later output does not depend on it (limit rows do not read the inertia)
+    out = []
+    for i, (name, prefix, _) in enumerate(stages):
+        witnesses = [w for _, _, w in stages[:i + 1]]
+        out.append((name, prefix, lambda d, ws=witnesses: sum(jnp.sum(w(d)) for w in ws)))
+    return out
 
 
 def _batch(task, k: int):
@@ -109,9 +120,9 @@ def profile_task(task_name: str, k: int, reps: int) -> list[dict]:
     from pi2jax import physics
     from pi2jax.rollout import control_step, initial_carry
     from pi2jax.sharding import rollout_mesh, shard_rollouts
-    from pi2jax.tasks import make_task
+    from benchmarks.throughput import task_with_rollouts
 
-    task = make_task(task_name, n_rollouts=k)
+    task = task_with_rollouts(task_name, k)
     n, dt = task.spec.dmp.n_steps, task.spec.dmp.dt
     mesh = rollout_mesh(k + 1)
     rows, plans = _batch(task, k)
@@ -149,13 +160,16 @@ def profile_task(task_name: str, k: int, reps: int) -> list[dict]:
     fns["integration"] = (whole_step, ctrl)
     fns["pi2jax step"] = (with_pd, plans)
     fns["roll-out"] = (rollout_and_cost, rows)
-    timed = {}
+    timed, kernels = {}, {}
     for name, (fn, args) in fns.items():
         batch = jax.vmap(fn, in_axes=(None, 0))
         if mesh is not None:
             batch = shard_rollouts(batch, mesh)
         compiled = jax.jit(batch).lower(task, args).compile()
         timed[name] = lambda c=compiled, a=args: c(task, a)
+        if name == "integration":  # the program is the scan of the whole step: count its kernels
+            text = compiled.as_text()
+            kernels = {op: text.count(f" {op}(") for op in ("fusion", "dot", "custom-call", "while")}
     compile_times = _compile_times(task, mesh)
     step = it.CompiledIteration(task, mesh, jax.random.PRNGKey(1))
     state, _ = step(it.init(task), jax.random.PRNGKey(0))
@@ -176,7 +190,7 @@ def profile_task(task_name: str, k: int, reps: int) -> list[dict]:
         out.append({"task": task_name, "K": k, "stage": name, "ms": ms, "stage_ms": ms - previous,
                     "share": (ms - previous) / total})
         previous = ms
-    return out, compile_times
+    return out, compile_times | {"kernels": kernels}
 
 
 def _compile_times(task, mesh) -> dict:
@@ -224,9 +238,12 @@ def main(argv=None) -> int:
             compiles.append({"task": task_name, "K": k, **seconds})
             print(markdown(stage_rows), file=sys.stderr, flush=True)
     print(markdown(rows))
-    print("| task | K | trace s | lower s | XLA compile s |\n| --- | ---: | ---: | ---: | ---: |")
+    print("| task | K | trace s | lower s | XLA compile s | kernels of the step's scan: fusions, dots, LAPACK calls, loops |")
+    print("| --- | ---: | ---: | ---: | ---: | --- |")
     for c in compiles:
-        print(f"| {c['task']} | {c['K']} | {c['trace_s']:.1f} | {c['lower_s']:.1f} | {c['compile_s']:.1f} |")
+        n = c["kernels"]
+        print(f"| {c['task']} | {c['K']} | {c['trace_s']:.1f} | {c['lower_s']:.1f} | {c['compile_s']:.1f} | "
+              f"{n['fusion']}, {n['dot']}, {n['custom-call']}, {n['while']} |")
     return 0
 
 

@@ -210,14 +210,20 @@ def c_floor_method(task, plans):
 
 # --- the measurement ---
 
-def measure(task_name: str, k: int, methods, reps: int, log) -> list[dict]:
+def task_with_rollouts(task_name: str, k: int):
+    """The task with K new roll-outs per update; a task that reuses more elites than K reuses K."""
     from pi2jax.tasks import make_task
 
+    try:
+        return make_task(task_name, n_rollouts=k)
+    except ValueError:
+        return make_task(task_name, n_rollouts=k, n_elite=k)
+
+
+def measure(task_name: str, k: int, methods, reps: int, log) -> list[dict]:
     import jax
 
-    task = make_task(task_name, n_rollouts=k)
-    if task.spec.n_elite > k:  # a task that reuses more elites than K new roll-outs: as many as K
-        task = make_task(task_name, n_rollouts=k, n_elite=k)
+    task = task_with_rollouts(task_name, k)
     n = task.spec.dmp.n_steps
     key = jax.random.PRNGKey(1)
     state = None  # every method simulates the same roll-outs: those of one iteration from this state and key

@@ -98,7 +98,7 @@ def _static_fields(obj, h, depth: int = 0) -> None:
     elif isinstance(obj, (tuple, list)):
         for item in obj:
             _static_fields(item, h, depth + 1)
-    elif hasattr(obj, "array") and isinstance(getattr(obj, "array"), np.ndarray):  # MJX's hashable wrapper
+    elif isinstance(getattr(obj, "array", None), np.ndarray):  # MJX's hashable wrapper
         _static_fields(obj.array, h, depth + 1)
     elif isinstance(obj, (int, float, str, bool, type(None))) or hasattr(obj, "value"):  # numbers, enums
         h.update(repr(obj).encode())

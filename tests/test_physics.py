@@ -83,8 +83,11 @@ def test_derivatives_through_the_step_equal_mjx_step(phantom_task):
             return step(phantom_task.model, data.replace(qpos=q)).qvel
 
         tangent = jnp.ones_like(data.qpos)
-        ours = jax.jit(lambda q: jax.jvp(lambda x: speed(physics.step, x), (q,), (tangent,))[1])(data.qpos)
-        theirs = jax.jit(lambda q: jax.jvp(lambda x: speed(mjx.step, x), (q,), (tangent,))[1])(data.qpos)
+        def jvp(step, q, tangent=tangent, speed=speed):
+            return jax.jvp(lambda x: speed(step, x), (q,), (tangent,))[1]
+
+        ours = jax.jit(lambda q: jvp(physics.step, q))(data.qpos)
+        theirs = jax.jit(lambda q: jvp(mjx.step, q))(data.qpos)
         np.testing.assert_allclose(ours, theirs, rtol=1e-4, atol=1e-6)
         assert np.any(np.asarray(ours) != 0)
 
@@ -114,7 +117,7 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
         monkeypatch.setattr(physics, "step", physics.mjx.step)
         plain = jax.device_get(jax.jit(batch)(task, rows)[1])
     for k in range(6):
-        plan = jax.tree.map(lambda x: np.asarray(x[k], float), plans)
+        plan = jax.tree.map(lambda x, k=k: np.asarray(x[k], float), plans)
         c = c_pd_loop(task, plan)
         np.testing.assert_allclose(records.q[k], c, atol=atol)
         if name == "cbi_door":
