@@ -7,7 +7,8 @@ First table, what each change of pi2jax.physics.step buys (K + 1 noisy roll-outs
 vmapped and split over the devices as an iteration runs them), one change added per row:
   mjx.step, mjx.Data carried   the plain MJX step, the whole mjx.Data as the scan's carry
   mjx.step, State carried      only MuJoCo's state (time, qpos, qvel, act, warm start) carried
-  + idle solver skipped        no constraint solve while every constraint row is idle
+  + idle solver skipped        no constraint solve while every constraint row is idle (when the solver
+                               runs, its Newton Hessian is already factorised unrolled)
   + unrolled Cholesky          pi2jax.physics.step as the roll-outs use it
 Second table (MJX roll-outs of the task's initial policy, vmapped, timed alternately in one process):
   devices     1 JAX device against the roll-outs split over all of them (pi2jax.sharding)
