@@ -1,14 +1,14 @@
 """Where one MJX roll-out step spends its time on this machine, stage by stage.
 
     python -m benchmarks.profile                                 # all tasks, K = 4 and 64
-    python -m benchmarks.profile --task phantom_viapoint --rollouts 4 64
+    python -m benchmarks.profile --tasks phantom_viapoint --rollouts 4 64
 
 Method: stage-by-stage ablation. Each row times the same layout as a PI² iteration (K + 1 roll-outs of
 N steps, vmapped, split over the CPU's JAX devices, one ``lax.scan`` over time) running a growing
 prefix of the physics step's pipeline, from an empty scan body to the whole iteration; a stage's cost is
 the difference between its row and the row before. Every prefix advances the positions (q += dt qdot),
-so that nothing is loop-invariant, and adds 0 x the sum of its last output to the time, so that nothing
-is dead code. The differences are estimates: XLA fuses across stage boundaries, and the prefixes move
+so that nothing is loop-invariant, and adds 0 x the sum of its stages' last outputs to the time, so that
+nothing is dead code. The differences are estimates: XLA fuses across stage boundaries, and the prefixes move
 the state by q += dt qdot instead of the dynamics. Rows:
 
   scan          the loop alone: carry MuJoCo's state (pi2jax.physics.State), advance q
@@ -37,14 +37,7 @@ import time
 
 import numpy as np
 
-TASK_NAMES = ("phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door")
-
-
-def _positive(text):
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+from benchmarks.throughput import TASK_NAMES, _positive
 
 
 def parser():

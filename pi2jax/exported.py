@@ -21,6 +21,7 @@ Only the ``mjx`` engine is exported: the ``mujoco`` engine calls back into Pytho
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import inspect
 import os
@@ -62,8 +63,6 @@ def _describe(value) -> str:
 
 def fingerprint(task, example_args: tuple, devices: tuple[str, ...], label: str = "") -> str:
     """SHA-256 (hex) of everything that shapes the lowered iteration of ``task`` (see the module)."""
-    import dataclasses
-
     h = hashlib.sha256()
     for part in (label, version("pi2jax"), jax.__version__, version("jaxlib"), version("mujoco-mjx"),
                  _package_source(), *devices):
@@ -82,8 +81,6 @@ def fingerprint(task, example_args: tuple, devices: tuple[str, ...], label: str 
 
 def _static_fields(obj, h, depth: int = 0) -> None:
     """Feed every NumPy array and plain value of an MJX dataclass tree (not its JAX arrays) to ``h``."""
-    import dataclasses
-
     if depth > 8:
         return
     if isinstance(obj, np.ndarray):
@@ -126,9 +123,7 @@ def load(directory: os.PathLike, key: str):
     path = Path(directory) / f"{key}.exported"
     try:
         return jax.export.deserialize(bytearray(path.read_bytes()))
-    except (OSError, ValueError, TypeError, RuntimeError):
-        return None
-    except Exception:  # a corrupt file can fail inside the flatbuffer reader in other ways
+    except Exception:  # missing, unreadable, or corrupt (the flatbuffer reader fails in many ways)
         return None
 
 

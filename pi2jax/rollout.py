@@ -86,15 +86,16 @@ def control_step(model, template, carry: Carry, plan_t: Plan, wiring: Wiring, ta
     one row of a :class:`Plan`, (D,) each. Returns (the next :class:`Carry`, this step's
     :class:`Record` row): a ``lax.scan`` body once ``model``, ``template`` and the rest are bound.
     """
-    data = physics.data_at(template, carry.state, template.ctrl)
-    q, qdot = data.qpos[jnp.array(wiring.qpos_idx)], data.qvel[jnp.array(wiring.dof_idx)]
+    state = carry.state
+    q, qdot = state.qpos[jnp.array(wiring.qpos_idx)], state.qvel[jnp.array(wiring.dof_idx)]
     ff = carry.bias if wiring.feedforward == "bias" else jnp.zeros_like(q)
     tau = pd_torque(q, qdot, plan_t.q_d, plan_t.qd_d, plan_t.kp, plan_t.kd, ff, tau_limit)
-    d_next = physics.step(model, data.replace(ctrl=data.ctrl.at[jnp.array(wiring.act_idx)].set(tau)))
+    ctrl = template.ctrl.at[jnp.array(wiring.act_idx)].set(tau)
+    d_next = physics.step(model, physics.data_at(template, state, ctrl))
     sites = d_next.site_xpos[jnp.array(wiring.site_ids, dtype=jnp.int32)]  # the step's forward pass: the state at t_n
     for _ in range(wiring.n_substeps - 1):
         d_next = physics.step(model, d_next)
-    return Carry(physics.state_of(d_next), _bias(d_next, wiring)), Record(q, qdot, data.qpos, data.qvel, sites, tau)
+    return Carry(physics.state_of(d_next), _bias(d_next, wiring)), Record(q, qdot, state.qpos, state.qvel, sites, tau)
 
 
 def rollout(model, data, plan: Plan, wiring: Wiring, tau_limit: jax.Array) -> Record:

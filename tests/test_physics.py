@@ -20,7 +20,7 @@ def test_unrolled_cholesky_solves_like_numpy(n):
     a = rng.normal(size=(4, n, n))
     a = a @ np.swapaxes(a, 1, 2) + n * np.eye(n)
     b = rng.normal(size=(4, n))
-    u = small_linalg.cholesky_upper(jnp.asarray(a, jnp.float64) if jax.config.x64_enabled else jnp.asarray(a))
+    u = small_linalg.cholesky_upper(jnp.asarray(a))
     np.testing.assert_allclose(np.swapaxes(u, 1, 2) @ u, a, rtol=1e-4, atol=1e-4)
     assert np.all(np.tril(np.asarray(u), -1) == 0)
     x = small_linalg.cho_solve_upper(u, jnp.asarray(b))
