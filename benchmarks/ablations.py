@@ -151,7 +151,9 @@ def step_changes(task_name: str, k: int, reps: int) -> list[str]:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.ablations", description=__doc__.splitlines()[0])
-    p.add_argument("--tasks", nargs="+", default=["phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door"])
+    from benchmarks.throughput import TASK_CHOICES, TASK_NAMES
+
+    p.add_argument("--tasks", nargs="+", choices=TASK_CHOICES, default=list(TASK_NAMES))
     p.add_argument("--rollouts", type=int, default=64, help="K (default 64)")
     p.add_argument("--reps", type=int, default=5)
     p.add_argument("--no-settings", action="store_true", help="only the first table")

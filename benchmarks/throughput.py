@@ -37,9 +37,11 @@ from pathlib import Path
 import numpy as np
 
 import pi2jax  # noqa: F401  (XLA flags and CPU devices before JAX starts)
+from benchmarks.variants import VARIANTS
 
 METHODS = ("pi2jax-mjx", "pi2jax-mujoco", "numpy-loop", "c-floor")
 TASK_NAMES = ("phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door")
+TASK_CHOICES = TASK_NAMES + tuple(VARIANTS)  # the product's tasks and the benchmark-only variants
 
 def _positive(text):
     value = int(text)
@@ -50,7 +52,8 @@ def _positive(text):
 
 def parser():
     p = argparse.ArgumentParser(prog="python -m benchmarks.throughput", description=__doc__.splitlines()[0])
-    p.add_argument("--tasks", nargs="+", choices=TASK_NAMES, default=list(TASK_NAMES))
+    p.add_argument("--tasks", nargs="+", choices=TASK_CHOICES, default=list(TASK_NAMES),
+                   help="default: the four product tasks (benchmarks/variants.py has the others)")
     p.add_argument("--rollouts", nargs="+", type=_positive, default=[4, 8, 16, 64, 256], help="K values")
     p.add_argument("--reps", type=_positive, default=5, help="timed repetitions per method (default 5)")
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
@@ -211,13 +214,15 @@ def c_floor_method(task, plans):
 # --- the measurement ---
 
 def task_with_rollouts(task_name: str, k: int):
-    """The task with K new roll-outs per update; a task that reuses more elites than K reuses K."""
+    """The task (a product task or a benchmark variant) with K new roll-outs per update; a task that
+    reuses more elites than K reuses K."""
     from pi2jax.tasks import make_task
 
+    make = VARIANTS.get(task_name) or (lambda **options: make_task(task_name, **options))
     try:
-        return make_task(task_name, n_rollouts=k)
+        return make(n_rollouts=k)
     except ValueError:
-        return make_task(task_name, n_rollouts=k, n_elite=k)
+        return make(n_rollouts=k, n_elite=k)
 
 
 def measure(task_name: str, k: int, methods, reps: int, log) -> list[dict]:

@@ -4,6 +4,7 @@ import json
 
 import jax
 import mujoco
+import mujoco.rollout
 import numpy as np
 
 from benchmarks import throughput
@@ -61,3 +62,44 @@ def test_the_profile_prefixes_add_up_to_the_physics_step(phantom_task):
     b = jax.jit(physics.step)(phantom_task.model, phantom_task.data)
     np.testing.assert_allclose(a.qvel, b.qvel, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(a.qpos, b.qpos, rtol=1e-6, atol=1e-9)
+
+
+def test_the_gravity_compensated_kuka_stays_off_its_limits():
+    """The benchmark variant that measures the KUKA without active constraint rows: in MuJoCo's C engine
+    the first iteration's roll-outs of the product task touch a joint limit, the variant's never do."""
+    from pi2jax.model_source import open_model
+
+    def constraint_rows(task):
+        plans = throughput.sample_plans(task)
+        m, w = open_model(task.spec.model_file), task.spec.wiring
+        d, lim, rows = mujoco.MjData(m), np.asarray(task.hyper.tau_limit), 0
+        qi, di, ai = list(w.qpos_idx), list(w.dof_idx), list(w.act_idx)
+        for k in range(plans.q_d.shape[0]):
+            mujoco.mj_resetData(m, d)
+            d.qpos[:] = np.asarray(task.data.qpos)
+            for i in range(plans.q_d.shape[1]):
+                err, err_dot = d.qpos[qi] - plans.q_d[k, i], d.qvel[di] - plans.qd_d[k, i]
+                d.ctrl[ai] = np.clip(-plans.kp[k, i] * err - plans.kd[k, i] * err_dot, -lim, lim)
+                mujoco.mj_step(m, d)
+                rows += d.nefc
+        return rows
+
+    task = throughput.task_with_rollouts("kuka_viapoint_gravcomp", 2)
+    assert task.spec.name == "kuka_viapoint_gravcomp"
+    assert np.all(np.asarray(task.model.body_gravcomp)[1:] == 1)
+    assert constraint_rows(task) == 0
+    assert constraint_rows(throughput.task_with_rollouts("kuka_viapoint", 2)) > 0
+
+
+def test_the_native_overhead_timers_see_the_engines_calls_and_are_removed():
+    from benchmarks import native_overhead
+    from pi2jax.native_engine import NativeEngine, pd_actuator_model
+
+    row = native_overhead.measure("phantom_viapoint", 2, reps=1)
+    assert set(native_overhead.PARTS) < set(row)
+    assert row["C roll-outs"] > 0 and row["controls"] > 0 and row["start states"] > 0 and row["round trip"] > 0
+    assert row["C roll-outs"] + row["controls"] < row["iteration"]
+    spec = throughput.task_with_rollouts("phantom_viapoint", 2).spec
+    native = pd_actuator_model(NativeEngine(spec.model_file, spec.wiring))
+    assert not {"run", "controls", "initial_states"} & set(vars(native))
+    assert isinstance(native.pool, mujoco.rollout.Rollout)  # the timers are gone after the measurement
