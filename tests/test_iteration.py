@@ -133,7 +133,8 @@ def test_scan_over_updates_equals_python_loop(phantom_task):
 
 
 def test_experiment1_meets_the_papers_claims(phantom_task):
-    """Section 5.1.1 with the CLI's defaults (seed 0): the issue's acceptance numbers."""
+    """Section 5.1.1 with the CLI's defaults (seed 0): the cost falls to a tenth in 20 updates, the
+    via-points are passed within 2 cm, and the gains return to K_min after the last via-point."""
     from pi2jax.tasks.phantom_viapoint import summary
 
     initial = float(it.jit_evaluate(phantom_task, phantom_task.theta0).cost)
@@ -177,6 +178,7 @@ def test_bounded_gain_weights_stay_in_bounds():
     assert np.all(w >= np.asarray(task.hyper.k_min)[:, None] - 1e-6) and np.all(w <= np.asarray(task.hyper.k_max)[:, None] + 1e-6)
 
 
+@pytest.mark.slow  # a learning run; the switch's cost terms: tests/test_costs.py
 def test_switch_is_flipped_within_a_few_updates():
     """Experiment 3: the start gains cannot flip the switch (cost 500 + gains); a few updates can."""
     task = make_task("phantom_switch")

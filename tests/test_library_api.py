@@ -140,6 +140,7 @@ def test_gradient_of_a_rollout_cost_is_finite_and_points_downhill():
     assert np.all(np.isfinite(np.asarray(grad_gain)))
 
 
+@pytest.mark.slow  # the example's task trains through the CLI in tests/test_user_tasks.py
 def test_the_example_runs(tmp_path):
     """examples/planar_dwell.py, the README's walk-through, end to end (fewer updates)."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
