@@ -151,11 +151,11 @@ def step_changes(task_name: str, k: int, reps: int) -> list[str]:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.ablations", description=__doc__.splitlines()[0])
-    from benchmarks.throughput import TASK_CHOICES, TASK_NAMES
+    from benchmarks.throughput import TASK_CHOICES, TASK_NAMES, _positive, _rollouts
 
     p.add_argument("--tasks", nargs="+", choices=TASK_CHOICES, default=list(TASK_NAMES))
-    p.add_argument("--rollouts", type=int, default=64, help="K (default 64)")
-    p.add_argument("--reps", type=int, default=5)
+    p.add_argument("--rollouts", type=_rollouts, default=64, help="K (default 64)")
+    p.add_argument("--reps", type=_positive, default=5)
     p.add_argument("--no-settings", action="store_true", help="only the first table")
     args = p.parse_args(argv)
     print("| task | K | physics step | ms per batch | steps/s | speed-up | max abs q change [rad] |")

@@ -30,7 +30,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from benchmarks.throughput import TASK_CHOICES, TASK_NAMES, _positive
+from benchmarks.throughput import TASK_CHOICES, TASK_NAMES, _positive, _rollouts
 
 PARTS = ("C roll-outs", "controls", "start states", "rest of run", "round trip", "XLA and the rest")
 
@@ -39,7 +39,7 @@ def parser():
     p = argparse.ArgumentParser(prog="python -m benchmarks.native_overhead",
                                 description=__doc__.splitlines()[0])
     p.add_argument("--tasks", nargs="+", choices=TASK_CHOICES, default=list(TASK_NAMES))
-    p.add_argument("--rollouts", nargs="+", type=_positive, default=[4, 64, 256],
+    p.add_argument("--rollouts", nargs="+", type=_rollouts, default=[4, 64, 256],
                    help="K values (default 4 64 256)")
     p.add_argument("--reps", type=_positive, default=5, help="timed repetitions (default 5)")
     return p
@@ -152,8 +152,7 @@ def markdown(rows: list[dict]) -> str:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    import pi2jax  # noqa: F401  (XLA flags and CPU devices before JAX starts)
-    from benchmarks.throughput import machine
+    from benchmarks.throughput import machine  # (importing it set the XLA flags before JAX started)
 
     meta = machine()
     print(f"{meta['cpu']}, {meta['cores']} cores; jax {meta['jax']}, mujoco {meta['mujoco']}",
@@ -162,7 +161,7 @@ def main(argv=None) -> int:
     for task_name in args.tasks:
         for k in args.rollouts:
             rows.append(measure(task_name, k, args.reps))
-            print(markdown(rows[-1:]).splitlines()[-1], file=sys.stderr, flush=True)
+            print(f"  {task_name} K={k}: {rows[-1]['iteration']:.1f} ms", file=sys.stderr, flush=True)
     print(markdown(rows))
     return 0
 

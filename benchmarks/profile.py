@@ -37,13 +37,13 @@ import time
 
 import numpy as np
 
-from benchmarks.throughput import TASK_CHOICES, TASK_NAMES, _positive
+from benchmarks.throughput import TASK_CHOICES, TASK_NAMES, _positive, _rollouts
 
 
 def parser():
     p = argparse.ArgumentParser(prog="python -m benchmarks.profile", description=__doc__.splitlines()[0])
     p.add_argument("--tasks", nargs="+", choices=TASK_CHOICES, default=list(TASK_NAMES))
-    p.add_argument("--rollouts", nargs="+", type=_positive, default=[4, 64], help="K values (default 4 64)")
+    p.add_argument("--rollouts", nargs="+", type=_rollouts, default=[4, 64], help="K values (default 4 64)")
     p.add_argument("--reps", type=_positive, default=5, help="timed repetitions per row (default 5)")
     return p
 

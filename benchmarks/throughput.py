@@ -43,18 +43,25 @@ METHODS = ("pi2jax-mjx", "pi2jax-mujoco", "numpy-loop", "c-floor")
 TASK_NAMES = ("phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door")
 TASK_CHOICES = TASK_NAMES + tuple(VARIANTS)  # the product's tasks and the benchmark-only variants
 
-def _positive(text):
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def _at_least(low: int):
+    def parse(text):
+        value = int(text)
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+_positive = _at_least(1)
+_rollouts = _at_least(2)  # PI² weighs K >= 2 roll-outs
 
 
 def parser():
     p = argparse.ArgumentParser(prog="python -m benchmarks.throughput", description=__doc__.splitlines()[0])
     p.add_argument("--tasks", nargs="+", choices=TASK_CHOICES, default=list(TASK_NAMES),
                    help="default: the four product tasks (benchmarks/variants.py has the others)")
-    p.add_argument("--rollouts", nargs="+", type=_positive, default=[4, 8, 16, 64, 256], help="K values")
+    p.add_argument("--rollouts", nargs="+", type=_rollouts, default=[4, 8, 16, 64, 256], help="K values")
     p.add_argument("--reps", type=_positive, default=5, help="timed repetitions per method (default 5)")
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results")

@@ -36,9 +36,10 @@ def test_actuator_folding_is_the_pd_law_exactly(tasks, name):
 
 
 # (task, tolerance on qpos over the roll-out): MJX is float32, the C engine float64; contact drifts more
-# (the arm without contact and the door with it in the quick tier, the others in the extended one, -m slow)
-AGREEMENT = [("phantom_viapoint", 1e-4), pytest.param("kuka_viapoint", 1e-3, marks=pytest.mark.slow),
-             pytest.param("phantom_switch", 5e-3, marks=pytest.mark.slow), ("cbi_door", 5e-3)]
+# (an arm without contact and the door with it in the quick tier, the others in the extended one)
+AGREEMENT = [("phantom_viapoint", 1e-4), ("cbi_door", 5e-3),
+             pytest.param("kuka_viapoint", 1e-3, marks=pytest.mark.slow),
+             pytest.param("phantom_switch", 5e-3, marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("name, atol", AGREEMENT)

@@ -20,8 +20,9 @@ def run(module, *args):
 
 
 # the Phantom in the quick tier; the other tasks in the extended one (-m slow)
-@pytest.mark.parametrize("name", ["phantom_viapoint"] + [pytest.param(name, marks=pytest.mark.slow) for name in
-                                                        ("kuka_viapoint", "phantom_switch", "cbi_door")])
+@pytest.mark.parametrize("name", ["phantom_viapoint"] + [
+    pytest.param(name, marks=pytest.mark.slow) for name in ("kuka_viapoint", "phantom_switch", "cbi_door")
+])
 def test_replayed_cost_is_within_10_percent_of_mjx(tmp_path, capsys, name):
     from pi2jax import train
 

@@ -25,8 +25,9 @@ def test_task_builds_and_its_initial_cost_is_the_sum_of_its_components(name):
 
 
 # the Phantom in the quick tier; the other tasks in the extended one (-m slow)
-@pytest.mark.parametrize("name", [name if name == "phantom_viapoint" else pytest.param(name, marks=pytest.mark.slow)
-                                  for name in sorted(TASKS)])
+@pytest.mark.parametrize("name", [
+    name if name == "phantom_viapoint" else pytest.param(name, marks=pytest.mark.slow) for name in sorted(TASKS)
+])
 def test_one_update_is_finite_and_keeps_the_gains_in_bounds(name):
     task = make_task(name)
     state, metrics = it.jit_iteration(task, it.init(task), jax.random.PRNGKey(0))

@@ -97,7 +97,7 @@ def test_the_native_overhead_timers_see_the_engines_calls_and_are_removed():
 
     row = native_overhead.measure("phantom_viapoint", 2, reps=1)
     assert set(native_overhead.PARTS) < set(row)
-    assert row["C roll-outs"] > 0 and row["controls"] > 0 and row["start states"] > 0 and row["round trip"] > 0
+    assert all(row[part] > 0 for part in ("C roll-outs", "controls", "start states", "round trip"))
     assert row["C roll-outs"] + row["controls"] < row["iteration"]
     spec = throughput.task_with_rollouts("phantom_viapoint", 2).spec
     native = pd_actuator_model(NativeEngine(spec.model_file, spec.wiring))
