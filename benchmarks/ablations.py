@@ -99,17 +99,15 @@ def step_changes(task_name: str, k: int, reps: int) -> list[str]:
     import jax
     import jax.numpy as jnp
 
-    from pi2jax import iteration as it
     from pi2jax import physics
     from pi2jax.control import pd_torque
     from pi2jax.rollout import Record
     from pi2jax.sharding import rollout_mesh, shard_rollouts
-    from benchmarks.throughput import task_with_rollouts
+    from benchmarks.throughput import iteration_rollouts, task_with_rollouts
 
     task = task_with_rollouts(task_name, k)
     n = task.spec.dmp.n_steps
-    plans = jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(
-        task, it.rollout_samples(task, it.init(task), jax.random.PRNGKey(1)))
+    plans = iteration_rollouts(task)[1]
     mesh = rollout_mesh(k + 1)
 
     def variant(step, slim):

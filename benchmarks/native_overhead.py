@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import types
 from collections import defaultdict
 
 import numpy as np
@@ -45,20 +46,9 @@ def parser():
     return p
 
 
-class _TimedPool:
-    """A ``mujoco.rollout.Rollout`` whose ``rollout`` calls add their seconds to ``seconds[name]``."""
-
-    def __init__(self, pool, seconds):
-        self._pool, self._seconds = pool, seconds
-
-    def rollout(self, *args, **kwargs):
-        t0 = time.perf_counter()
-        out = self._pool.rollout(*args, **kwargs)
-        self._seconds["C roll-outs"] += time.perf_counter() - t0
-        return out
-
-
 def _timed(fn, name, seconds):
+    """``fn`` adding the seconds of each call to ``seconds[name]``."""
+
     def wrapper(*args, **kwargs):
         t0 = time.perf_counter()
         out = fn(*args, **kwargs)
@@ -105,7 +95,7 @@ def measure(task_name: str, k: int, reps: int) -> dict:
     native = pd_actuator_model(task.spec.engine)
     seconds = defaultdict(float)
     pool = native.pool  # the engine's methods shadowed by timed ones on this instance, until the end
-    native.pool = _TimedPool(pool, seconds)
+    native.pool = types.SimpleNamespace(rollout=_timed(pool.rollout, "C roll-outs", seconds))
     native.controls = _timed(native.controls, "controls", seconds)
     native.initial_states = _timed(native.initial_states, "start states", seconds)
     native.run = _timed(native.run, "run", seconds)

@@ -94,17 +94,6 @@ def _stages():
     return out
 
 
-def _batch(task, k: int):
-    """K + 1 copies of the task's start state, and the plans of K + 1 noisy samples of theta0."""
-    import jax
-
-    from pi2jax import iteration as it
-
-    rows = it.rollout_samples(task, it.init(task), jax.random.PRNGKey(1))
-    plans = jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(task, rows)
-    return rows, plans
-
-
 def profile_task(task_name: str, k: int, reps: int) -> list[dict]:
     import jax
     import jax.numpy as jnp
@@ -113,12 +102,12 @@ def profile_task(task_name: str, k: int, reps: int) -> list[dict]:
     from pi2jax import physics
     from pi2jax.rollout import control_step, initial_carry
     from pi2jax.sharding import rollout_mesh, shard_rollouts
-    from benchmarks.throughput import task_with_rollouts
+    from benchmarks.throughput import iteration_rollouts, task_with_rollouts
 
     task = task_with_rollouts(task_name, k)
     n, dt = task.spec.dmp.n_steps, task.spec.dmp.dt
     mesh = rollout_mesh(k + 1)
-    rows, plans = _batch(task, k)
+    rows, plans = iteration_rollouts(task)
     ctrl = jnp.zeros((k + 1, task.model.nu))
 
     def scanned(prefix, witness):

@@ -157,9 +157,10 @@ def pi2jax_method(task, engine: str, state=None, key=None):
     return step.compile_s, run, state
 
 
-def sample_plans(task, state=None, key=None):
-    """The plans (float64, (K + 1, N, D)) of the roll-outs one iteration simulates from ``state`` with ``key``
-    (:func:`pi2jax.iteration.rollout_samples`; default: the initial state)."""
+def iteration_rollouts(task, state=None, key=None):
+    """(rows, plans): the parameters and plans ((K + 1, N, D), the task's dtype) of the roll-outs one
+    iteration simulates from ``state`` with ``key`` (:func:`pi2jax.iteration.rollout_samples`;
+    default: the initial state and key 1)."""
     import jax
 
     from pi2jax import iteration as it
@@ -167,8 +168,14 @@ def sample_plans(task, state=None, key=None):
     state = it.init(task) if state is None else state
     key = jax.random.PRNGKey(1) if key is None else key
     rows = it.rollout_samples(task, state, key)
-    plans = jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(task, rows)
-    return jax.tree.map(lambda x: np.asarray(x, float), plans)
+    return rows, jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(task, rows)
+
+
+def sample_plans(task, state=None, key=None):
+    """The plans of :func:`iteration_rollouts` in float64 NumPy, for the C methods."""
+    import jax
+
+    return jax.tree.map(lambda x: np.asarray(x, float), iteration_rollouts(task, state, key)[1])
 
 
 def numpy_loop_method(task, plans):

@@ -73,35 +73,23 @@ def _rows_idle(d) -> jax.Array:
     return jnp.all(d._impl.efc_J == 0) & jnp.all(d._impl.efc_aref == 0)
 
 
-def _solve_or_skip(m, d, idle):
-    return jax.lax.cond(idle, lambda m, d: _without_solver(d), _solver.solve, m, d)
-
-
 @custom_vmap
 def _skipping_solve(m, d):
-    return _solve_or_skip(m, d, _rows_idle(d))
+    return jax.lax.cond(_rows_idle(d), lambda m, d: _without_solver(d), _solver.solve, m, d)
 
 
 @_skipping_solve.def_vmap
 def _skipping_solve_batched(axis_size, in_batched, m, d):
+    m_axes, d_axes = (jax.tree.map(lambda b: 0 if b else None, x) for x in in_batched)
     with unrolled_cholesky():  # also when the batching happens after the step was traced
-        return _batched_solve(axis_size, in_batched, m, d)
-
-
-def _batched_solve(axis_size, in_batched, m, d):
-    m_batched, d_batched = in_batched
-    if jax.tree.reduce(lambda a, b: a or b, m_batched, False):  # vmapped over models: no shared decision
-        out = jax.vmap(_solver.solve, in_axes=(_axes(m_batched), _axes(d_batched)), axis_size=axis_size)(m, d)
-        return out, jax.tree.map(lambda _: True, out)
-    idle = jax.vmap(_rows_idle, in_axes=(_axes(d_batched),), axis_size=axis_size)(d)
-    solve = jax.vmap(_solver.solve, in_axes=(None, _axes(d_batched)), axis_size=axis_size)
-    skip = jax.vmap(_without_solver, in_axes=(_axes(d_batched),), axis_size=axis_size)
-    out = jax.lax.cond(jnp.all(idle), lambda m, d: skip(d), solve, m, d)
+        if jax.tree.reduce(lambda a, b: a or b, in_batched[0], False):  # over models: no shared decision
+            out = jax.vmap(_solver.solve, in_axes=(m_axes, d_axes), axis_size=axis_size)(m, d)
+        else:
+            idle = jax.vmap(_rows_idle, in_axes=(d_axes,), axis_size=axis_size)(d)
+            solve = jax.vmap(_solver.solve, in_axes=(None, d_axes), axis_size=axis_size)
+            skip = jax.vmap(_without_solver, in_axes=(d_axes,), axis_size=axis_size)
+            out = jax.lax.cond(jnp.all(idle), lambda m, d: skip(d), solve, m, d)
     return out, jax.tree.map(lambda _: True, out)
-
-
-def _axes(batched):
-    return jax.tree.map(lambda b: 0 if b else None, batched)
 
 
 @jax.custom_jvp
