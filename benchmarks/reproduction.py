@@ -1,11 +1,19 @@
-"""Run the paper's experiments over several seeds and set what pi2jax measures beside the paper's claims.
+"""Run the paper's four experiments over 10 seeds and measure every claim of its Section 5.
 
-    python -m benchmarks.reproduction [--tasks T ...] [--seeds 5] [--out runs/reproduction] [--table-only] [--elites E]
+    python -m benchmarks.reproduction [--tasks T ...] [--seeds 10] [--elites E] [--out runs/reproduction]
+                                      [--table-only] [--no-docs] [--no-write]
 
-Each run is ``python -m pi2jax.train --task T --seed S --out OUT/T/seedS`` (figures for seed 0 only).
-For every claim of the paper (REPRODUCTION.md) the table gives the median and the range over seeds,
-computed from the runs' history.csv and summary.json. ``--table-only`` recomputes the table from runs
-already in OUT. Writes ``benchmarks/results/reproduction-<task>.json`` per task and prints Markdown.
+Per task: seed 0 is one ``python -m pi2jax.train --task T --seed 0`` run with its figures; seeds
+1..S-1 are one ``--seed 1 --seeds S-1 --no-plots`` run (the learners vmapped in one compiled
+function). Every seed's policy is then replayed in MuJoCo's C engine (``pi2jax.replay.simulate``), the
+KUKA's with its final gains held for 0.5 s after the motion. Each claim of ``benchmarks.claims`` gets
+its value per seed, the median and range, and a verdict. Writes
+``benchmarks/results/reproduction-<task>.json``, puts the tables into REPRODUCTION.md between its
+``<!-- reproduction:KEY:begin/end -->`` markers (unless ``--no-write``), and copies seed 0's figures,
+history, summary and policy to ``docs/<task>/`` (product tasks at their defaults, unless ``--no-docs``).
+``--table-only`` writes the tables again from the results already in ``benchmarks/results/``. Variants of
+``benchmarks.variants`` (e.g. ``kuka_viapoint_no_feedforward``) are measured against the claims of the
+task they vary.
 """
 
 from __future__ import annotations
@@ -15,14 +23,35 @@ import csv
 import json
 import os
 import platform
-import socket
+import re
+import shutil
 import statistics
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks.claims import CLAIMS, verdict
+from benchmarks.variants import VARIANTS
 from pi2jax.tasks import TASKS
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = Path(__file__).resolve().parent / "results"
+DOC_FILES = ("history.csv", "summary.json", "policy.npz")
+HOLD_S = 10.0  # s: the KUKA's final pose and gains held after the motion, to see where the arm rests
+GOAL_CM = 5.0  # cm: "at its goal" for the KUKA's end-effector
+ROBUSTNESS_TRIALS = 3  # sensor-noise seeds per noise level and policy
+
+
+def task_ref(name: str) -> str:
+    """What ``pi2jax.train --task`` takes for a product task or a variant."""
+    return name if name in TASKS else f"benchmarks.variants:{name}"
+
+
+def base_task(name: str) -> str:
+    """The product task whose claims a task or variant is measured against."""
+    return name if name in TASKS else next(t for t in TASKS if name.startswith(t))
 
 
 def _history(d: Path) -> dict:
@@ -31,93 +60,305 @@ def _history(d: Path) -> dict:
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
-def _first(mask) -> float:
-    idx = np.flatnonzero(mask)
-    return float(idx[0]) if idx.size else float("nan")
-
-
-def claims(task: str, h: dict, s: dict) -> dict:
-    """The numbers behind the paper's claims for one run (history h, summary s)."""
-    c = {"cost initial": h["cost"][0], "cost after 100 updates": h["cost"][-1],
-         "seconds for the 100 updates": s["updates_s"]}
-    if task == "phantom_viapoint":
-        c |= {"cost after 20 updates / initial": h["cost"][20] / h["cost"][0],
-              "largest via-point error after 100 updates [rad]": max(s[f"via_error_{j}"] for j in ("SR", "SFE", "EB")),
-              "largest K_P after 1.6 s above K_min [%]": 100 * s["kp_after_1.6s_over_kmin"]}
-    elif task == "kuka_viapoint":
-        joints = [f"GA{i}" for i in range(1, 7)]
-        means = [s[f"kp_mean_{j}"] for j in joints]
-        c |= {"via-point distance after 30 updates [m]": h["cost_via"][30] / 2000.0,
-              "via-point distance after 100 updates [m]": s["via_distance_m"],
-              "joints whose gain is higher just before the via-point than after it (of 6)":
-                  sum(s[f"kp_before_over_after_{j}"] > 1.0 for j in joints),
-              "rank of GA2 by mean gain (1 = highest)": 1 + sorted(means, reverse=True).index(means[1])}
-    elif task == "phantom_switch":
-        flipped = h["cost_switch"] == 0
-        first = _first(flipped)
-        after = flipped[int(first):] if np.isfinite(first) else np.array([], bool)
-        c |= {"initial policy flips the switch (0/1)": float(flipped[0]),
-              "first update whose evaluation flips it": first,
-              "gain cost: max / initial": h["cost_gain"].max() / h["cost_gain"][0],
-              "gain cost: final / max": h["cost_gain"][-1] / h["cost_gain"].max(),
-              "failed evaluations after the first success": float(np.sum(~after)),
-              "EB gain peak minus lever start [s]": s["kp_peak_time_EB_s"] - s["lever_moves_at_s"]}
-    elif task == "cbi_door":
-        opened = h["cost_door"] <= 1e-6
-        c |= {"initial door cost (0 = open)": h["cost_door"][0],
-              "first update whose evaluation opens the door": _first(opened),
-              "door angle after 100 updates [rad]": s["door_angle_final"],
-              "gain cost: final / initial": h["cost_gain"][-1] / h["cost_gain"][0],
-              "gain cost: max / initial": h["cost_gain"].max() / h["cost_gain"][0]}
-    return {k: float(v) for k, v in c.items()}
-
-
-def run(tasks, seeds, out: Path, table_only: bool, extra=()) -> dict:
+def train_seeds(name: str, seeds: int, out: Path, extra: tuple[str, ...], plots: bool) -> list[Path]:
+    """Train seeds 0..seeds-1 of task ``name`` (seed 0 with figures if ``plots``); the run
+    directories, seed 0 first."""
     from pi2jax import train
 
-    results = {}
-    for task in tasks:
-        per_seed = []
-        for seed in range(seeds):
-            d = out / task / f"seed{seed}"
-            if not table_only:
-                args = ["--task", task, "--seed", str(seed), "--out", str(d), "--overwrite", *extra] + (["--no-plots"] if seed else [])
-                if train.main(args) != 0:
-                    raise SystemExit(f"run failed: python -m pi2jax.train {' '.join(args)}")
-            per_seed.append(claims(task, _history(d), json.loads((d / "summary.json").read_text())))
-        results[task] = per_seed
-    return results
+    ref = task_ref(name)
+    runs = [(["--task", ref, "--seed", "0", "--out", str(out / "seed_0")]
+             + ([] if plots else ["--no-plots"]), 0)]
+    if seeds > 1:
+        runs.append((["--task", ref, "--seed", "1", "--seeds", str(seeds - 1), "--no-plots",
+                      "--out", str(out / "batch")], 1))
+    for args, _ in runs:
+        args = [*args, "--overwrite", *extra]
+        if train.main(args) != 0:
+            raise SystemExit(f"run failed: python -m pi2jax.train {' '.join(args)}")
+    return seed_dirs(out, seeds)
 
 
-def table(results: dict) -> str:
-    lines = []
-    for task, runs in results.items():
-        lines += [f"#### {task}: {len(runs)} seeds", "", "| quantity | median | min | max |", "| --- | --- | --- | --- |"]
-        for key in runs[0]:
-            v = [r[key] for r in runs]
-            lines.append(f"| {key} | {statistics.median(v):.4g} | {min(v):.4g} | {max(v):.4g} |")
-        lines.append("")
+def seed_dirs(out: Path, seeds: int) -> list[Path]:
+    if seeds == 2:
+        return [out / "seed_0", out / "batch"]
+    return [out / "seed_0"] + [out / "batch" / f"seed_{s}" for s in range(1, seeds)]
+
+
+def replay_checks(task, policy_path: Path) -> dict:
+    """The policy replayed in MuJoCo C: its task success (1/0); for the KUKA also, with the last
+    pose and gains held for HOLD_S after the motion: how long after the motion the end-effector
+    comes within GOAL_CM of its goal-pose position and stays there [s] (inf: not within HOLD_S), and
+    the smallest joint distance from a limit over motion and hold [rad]."""
+    import jax.numpy as jnp
+
+    from pi2jax import policy as policy_file
+    from pi2jax import replay
+    from pi2jax.rollout import Plan
+
+    p = policy_file.load(policy_path)
+    arrays = [np.asarray(p[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
+    rec = replay.simulate(task, *arrays)
+    _, _, summary = replay.score(task, rec, Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
+    out = {"success": summary.get("success")}
+    c = task.hyper.cost
+    if "goal_ee" in c:
+        n, dt = arrays[0].shape[0], task.spec.dmp.dt
+        held = [np.concatenate([a, np.repeat(a[-1:] * (k != 1), round(HOLD_S / dt), axis=0)])
+                for k, a in enumerate(arrays)]  # qd_d (k = 1) held at 0
+        rec = replay.simulate(task, *held)
+        q = rec["q"]
+        far = np.linalg.norm(rec["sites"][n - 1:, 0] - np.asarray(c["goal_ee"]), axis=1) > GOAL_CM / 100
+        out["settle_s"] = float("inf") if far[-1] else float(np.flatnonzero(far)[-1] + 1) * dt \
+            if far.any() else 0.0
+        out["hold_limit_margin_rad"] = float(
+            np.minimum(q - np.asarray(c["q_lo"]), np.asarray(c["q_hi"]) - q).min())
+    return out
+
+
+def _value(claim, h, s, c) -> float | None:
+    """The claim's value for one run; None when the run lacks what it needs (a summary written by
+    an older version of the task)."""
+    try:
+        v = claim.value(h, s, c)
+    except KeyError:
+        return None
+    return None if v is None else float(v)
+
+
+def measure(name: str, dirs: list[Path]) -> dict:
+    """Per claim of the base task: its value per seed, median, range and verdict."""
+    from pi2jax.tasks import make_task
+
+    task = make_task(task_ref(name))
+    per_seed, robust = [], []
+    for d in dirs:
+        h, s = _history(d), json.loads((d / "summary.json").read_text())
+        per_seed.append((h, s, replay_checks(task, d / "policy.npz")))
+        robust.append(robustness_rows(task, d / "policy.npz"))
+    values = [[_value(claim, *seed) for seed in per_seed] for claim in CLAIMS[base_task(name)]]
+    rows = [judge(claim, v) for claim, v in zip(CLAIMS[base_task(name)], values)]
+    return {"claims": rows, "robustness": _pool(robust),
+            "updates_s": [s["updates_s"] for _, s, _ in per_seed]}
+
+
+def judge(claim, values: list) -> dict:
+    """One claim's row: its values per seed, median (min, max) over the measured ones, the seeds
+    meeting it and the verdict."""
+    n_ok, n, word = verdict(values, claim.holds)
+    finite = [v for v in values if v is not None and not np.isnan(v)]  # inf: never
+    stats = (statistics.median(finite), min(finite), max(finite)) if finite else None
+    return {"section": claim.section, "paper": claim.paper, "quantity": claim.quantity,
+            "criterion": claim.criterion, "values": values, "stats": stats,
+            "seeds_meeting": n_ok, "seeds": n, "verdict": word}
+
+
+def rejudge(result: dict) -> dict:
+    """A stored result judged again by today's claims (matched by quantity), so that a changed
+    criterion needs no new runs."""
+    claims = {c.quantity: c for c in CLAIMS[base_task(result["task"])]}
+    rows = [judge(claims[r["quantity"]], r["values"]) if r["quantity"] in claims else r
+            for r in result["claims"]]
+    return {**result, "claims": rows}
+
+
+def robustness_rows(task, policy_path: Path) -> list[dict]:
+    """``pi2jax.robustness.evaluate`` of one policy, ROBUSTNESS_TRIALS sensor-noise seeds a level."""
+    from pi2jax import policy as policy_file
+    from pi2jax import robustness
+
+    p = policy_file.load(policy_path)
+    arrays = [np.asarray(p[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
+    return robustness.evaluate(task, arrays, trials=ROBUSTNESS_TRIALS)
+
+
+def _pool(per_seed: list[list[dict]]) -> list[dict]:
+    """Per perturbation, successes and trials summed over the seeds' policies, and the number of
+    seeds whose policy succeeds in every trial of it."""
+    out = []
+    for rows in zip(*per_seed):
+        ok = [r["successes"] or 0 for r in rows]
+        out.append({"name": rows[0]["name"], "successes": sum(ok),
+                    "trials": sum(r["trials"] for r in rows),
+                    "seeds_always": sum(k == r["trials"] for k, r in zip(ok, rows)),
+                    "seeds": len(rows)})
+    return out
+
+
+def robustness_table(result: dict) -> str:
+    """Markdown: one row per perturbation, pooled over the seeds' policies."""
+    lines = ["| perturbation (MuJoCo C replay) | runs that succeed | seeds whose policy always "
+             "succeeds |", "| --- | --- | --- |"]
+    for r in result["robustness"]:
+        lines.append(f"| {r['name']} | {r['successes']}/{r['trials']} | "
+                     f"{r['seeds_always']}/{r['seeds']} |")
     return "\n".join(lines)
 
 
+def _fmt(x: float) -> str:
+    return "inf" if x == float("inf") else f"{x:.3g}"
+
+
+def claims_table(result: dict) -> str:
+    """Markdown: one row per claim."""
+    lines = ["| § | the paper | measured (per seed) | median (min-max) | criterion | seeds | verdict |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in result["claims"]:
+        stats = "-" if r["stats"] is None else "{} ({}-{})".format(*map(_fmt, r["stats"]))
+        seeds = "-" if not r["seeds"] else f"{r['seeds_meeting']}/{r['seeds']}"
+        lines.append(f"| {r['section']} | {r['paper']} | {r['quantity']} | {stats} | "
+                     f"{r['criterion']} | {seeds} | {r['verdict']} |")
+    return "\n".join(lines)
+
+
+def compact_table(result: dict) -> str:
+    """Markdown for the README: the paper's claims (not ours) with median (range) and verdict."""
+    lines = [f"| the paper | pi2jax, median (range) over {result['seeds']} seeds | verdict |",
+             "| --- | --- | --- |"]
+    for r in result["claims"]:
+        if r["section"] != "ours" and r["stats"] is not None:
+            stats = "{} ({}-{})".format(*map(_fmt, r["stats"]))
+            lines.append(f"| {r['paper']} | {r['quantity']}: {stats} | {r['verdict']} |")
+    return "\n".join(lines)
+
+
+def write_tables(key: str, text: str, path: Path = ROOT / "REPRODUCTION.md") -> bool:
+    """Replace the text between ``<!-- reproduction:KEY:begin -->`` and ``...:end -->``."""
+    doc = path.read_text()
+    pattern = re.compile(rf"(<!-- reproduction:{re.escape(key)}:begin -->\n).*?(<!-- reproduction:"
+                         rf"{re.escape(key)}:end -->)", re.S)
+    if not pattern.search(doc):
+        return False
+    path.write_text(pattern.sub(lambda m: m.group(1) + text + "\n" + m.group(2), doc))
+    return True
+
+
+COMPARISONS = {
+    "compare-kuka": ("kuka_viapoint", "kuka_viapoint-elites0", "kuka_viapoint_gravcomp_90",
+                     "kuka_viapoint_no_feedforward", "kuka_viapoint_no_feedforward-elites0"),
+    "compare-switch": ("phantom_switch", "phantom_switch-elites0", "phantom_switch_margin",
+                       "phantom_switch_noise_per_step", "phantom_switch_8_rollouts",
+                       "phantom_switch_paper_noise", "phantom_switch_paper_noise_relative"),
+    "compare-door": ("cbi_door", "cbi_door-elites0", "cbi_door_paper_noise",
+                     "cbi_door_paper_noise_relative"),
+}
+
+
+def _load(key: str) -> dict | None:
+    path = RESULTS / f"reproduction-{key}.json"
+    return rejudge(json.loads(path.read_text())) if path.is_file() else None
+
+
+def compare_table(keys) -> str | None:
+    """Markdown: claims (rows) by run (columns), "median (seeds meeting)"; None until every run's
+    results are in benchmarks/results/."""
+    results = [_load(k) for k in keys]
+    if any(r is None for r in results):
+        return None
+    head = "| measured | " + " | ".join(f"`{k}` ({r['seeds']} seeds)" for k, r in zip(keys, results))
+    lines = [head + " |", "| --- |" + " --- |" * len(keys)]
+    for i, row in enumerate(results[0]["claims"]):
+        cells = []
+        for r in results:
+            c = r["claims"][i]
+            cells.append("-" if c["stats"] is None else
+                         f"{_fmt(c['stats'][0])} ({c['seeds_meeting']}/{c['seeds']})")
+        lines.append(f"| {row['quantity']} | " + " | ".join(cells) + " |")
+    for i, row in enumerate(results[0]["robustness"]):
+        cells = [f"{r['robustness'][i]['successes']}/{r['robustness'][i]['trials']}"
+                 for r in results]
+        lines.append(f"| robustness, {row['name']}: runs that succeed | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def summary_table() -> str:
+    """Markdown: per product task, how many claims are reproduced, partly, not, not tested."""
+    words = ("reproduced", "partly", "not reproduced", "not tested")
+    lines = ["| experiment | seeds | " + " | ".join(words) + " |", "| --- | --- |" + " --- |" * 4]
+    for task in TASKS:
+        r = _load(task)
+        if r is None:
+            continue
+        counts = [sum(c["verdict"] == w for c in r["claims"]) for w in words]
+        lines.append(f"| `{task}` | {r['seeds']} | " + " | ".join(map(str, counts)) + " |")
+    return "\n".join(lines)
+
+
+def copy_docs(task: str, run: Path) -> None:
+    """Seed 0's figures, history, summary and policy into docs/<task>/ (stale ones removed)."""
+    dest = ROOT / "docs" / task
+    dest.mkdir(parents=True, exist_ok=True)
+    for old in [*dest.glob("*.png"), *(dest / f for f in DOC_FILES)]:
+        old.unlink(missing_ok=True)
+    for f in [*run.glob("*.png"), *(run / f for f in DOC_FILES)]:
+        shutil.copy2(f, dest / f.name)
+
+
+def machine() -> dict:
+    import jax
+    import mujoco
+
+    return {"machine": platform.platform(), "processor": platform.processor(),
+            "cpus": os.cpu_count(), "python": sys.version.split()[0], "jax": jax.__version__,
+            "mujoco": mujoco.__version__}
+
+
 def main(argv=None) -> int:
+    names = sorted(TASKS) + sorted(VARIANTS)
     p = argparse.ArgumentParser(prog="python -m benchmarks.reproduction")
-    p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=sorted(TASKS))
-    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=names)
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--elites", type=int, default=None,
+                   help="pass --elites to every run (an ablation; its results get a suffix)")
     p.add_argument("--out", type=Path, default=Path("runs/reproduction"))
-    p.add_argument("--table-only", action="store_true", help="recompute the table from the runs already in --out")
-    p.add_argument("--elites", type=int, default=None, help="pass --elites to every run (an ablation; results get a suffix)")
+    p.add_argument("--table-only", action="store_true",
+                   help="write the tables again from the results in benchmarks/results/")
+    p.add_argument("--no-docs", action="store_true", help="do not copy seed 0's files to docs/")
+    p.add_argument("--no-write", action="store_true", help="do not write REPRODUCTION.md")
     args = p.parse_args(argv)
+    if args.seeds < 2:
+        p.error(f"--seeds must be >= 2, got {args.seeds}")
     extra = () if args.elites is None else ("--elites", str(args.elites))
-    results = run(args.tasks, args.seeds, args.out, args.table_only, extra)
-    print(table(results))
-    for task, runs in results.items():
-        suffix = "" if args.elites is None else f"-elites{args.elites}"
-        path = Path(__file__).parent / "results" / f"reproduction-{task}{suffix}.json"
-        meta = {"task": task, "seeds": len(runs), "host": socket.gethostname(), "machine": platform.platform(),
-                "processor": platform.processor(), "cpus": os.cpu_count(), "python": sys.version.split()[0]}
-        path.write_text(json.dumps({**meta, "runs": runs}, indent=1) + "\n")
-        print(f"wrote {path}", file=sys.stderr)
+    suffix = "" if args.elites is None else f"-elites{args.elites}"
+    for name in args.tasks:
+        key = name + suffix
+        out = args.out / key
+        t0 = time.perf_counter()
+        docs = name in TASKS and args.elites is None and not (args.no_docs or args.table_only)
+        if args.table_only:
+            result = _load(key)
+            if result is None:
+                p.error(f"no results for {key} in {RESULTS.relative_to(ROOT)}; run without --table-only")
+        else:
+            dirs = train_seeds(name, args.seeds, out, extra, plots=docs)
+            result = measure(name, dirs)
+        wall = time.perf_counter() - t0
+        table = claims_table(result)
+        print(f"\n#### {key}: {result.get('seeds', args.seeds)} seeds ({wall:.0f} s)\n\n{table}",
+              flush=True)
+        if not args.table_only:
+            meta = {"task": name, "key": key, "seeds": args.seeds, "elites": args.elites,
+                    "wall_s": round(wall, 1), **machine()}
+            RESULTS.mkdir(exist_ok=True)
+            path = RESULTS / f"reproduction-{key}.json"
+            path.write_text(json.dumps({**meta, **result}, indent=1) + "\n")
+            print(f"wrote {path.relative_to(ROOT)}", file=sys.stderr)
+        robust = robustness_table(result)
+        print(f"\n{robust}", flush=True)
+        if not args.no_write and not (write_tables(key, table)
+                                      and write_tables(f"robustness:{key}", robust)):
+            print(f"REPRODUCTION.md lacks the markers for {key}; tables printed only",
+                  file=sys.stderr)
+        if docs:
+            copy_docs(name, dirs[0])
+    if not args.no_write:
+        write_tables("summary", summary_table())
+        phantom = _load("phantom_viapoint")
+        if phantom is not None:
+            write_tables("phantom_viapoint", compact_table(phantom), ROOT / "README.md")
+        for marker, keys in COMPARISONS.items():
+            table = compare_table(keys)
+            if table is not None:
+                write_tables(marker, table)
     return 0
 
 

@@ -1,29 +1,116 @@
-"""Benchmark-only variants of the product's tasks, to separate what a task's physics costs from what
-its poses cost. ``benchmarks.throughput``, ``benchmarks.profile`` and ``benchmarks.ablations`` take
-their names in ``--tasks`` next to the product's tasks.
+"""Variants of the product's tasks, for the reproduction's comparisons and the benchmarks.
+``benchmarks.throughput``, ``benchmarks.profile`` and ``benchmarks.ablations`` take their names in
+``--tasks`` next to the product's tasks; ``python -m pi2jax.train --task benchmarks.variants:NAME``
+trains one.
 
-  kuka_viapoint_gravcomp   the KUKA with gravity compensated in the model (``gravcomp="1"`` on every
-                           moving body): the PD law no longer holds the arm up, so no joint comes near
-                           its limit (0.51 rad from the nearest in the first iteration's roll-outs,
-                           where today's task rests GA2 on its lower limit), and no constraint row acts
+  kuka_viapoint_no_feedforward   the KUKA with no gravity feed-forward: the PD law of Eq. 20 alone holds
+                                 the arm up (gravity_compensation = 0), as this task was first built
+  kuka_viapoint_gravcomp_90      the KUKA with 90 % of the model's gravity torque fed forward (a gravity
+                                 model 10 % off, as on a real robot)
+  kuka_viapoint_gravcomp         the product's KUKA task (gravity fully compensated), under the name the
+                                 benchmark results of docs/performance.md use
 """
 
 from __future__ import annotations
 
-import mujoco
 
-from pi2jax.robot_files import robot_path
+def _kuka(name: str, fraction: float, overrides: dict):
+    from pi2jax.tasks import kuka_viapoint
+
+    task = kuka_viapoint.make_task(gravity_compensation=fraction, **overrides)
+    return task.replace(spec=task.spec.replace(name=name))
+
+
+def kuka_viapoint_no_feedforward(**overrides):
+    """``kuka_viapoint`` (same cost, poses, gains and noise) with no gravity feed-forward."""
+    return _kuka("kuka_viapoint_no_feedforward", 0.0, overrides)
+
+
+def kuka_viapoint_gravcomp_90(**overrides):
+    """``kuka_viapoint`` with 90 % of the gravity torque fed forward."""
+    return _kuka("kuka_viapoint_gravcomp_90", 0.9, overrides)
 
 
 def kuka_viapoint_gravcomp(**overrides):
-    """``kuka_viapoint`` (same cost, poses, gains and noise) on the gravity-compensated KUKA model."""
-    from pi2jax.tasks import kuka_viapoint
-
-    spec = mujoco.MjSpec.from_file(str(robot_path("kuka_lwr.xml")))
-    for body in spec.bodies:
-        body.gravcomp = 1.0
-    task = kuka_viapoint.make_task(xml=spec.to_xml(), **overrides)
-    return task.replace(spec=task.spec.replace(name="kuka_viapoint_gravcomp"))
+    """``kuka_viapoint`` with the gravity torque fed forward in full (the product's default)."""
+    return _kuka("kuka_viapoint_gravcomp", 1.0, overrides)
 
 
-VARIANTS = {"kuka_viapoint_gravcomp": kuka_viapoint_gravcomp}
+VARIANTS = {"kuka_viapoint_no_feedforward": kuka_viapoint_no_feedforward,
+            "kuka_viapoint_gravcomp_90": kuka_viapoint_gravcomp_90,
+            "kuka_viapoint_gravcomp": kuka_viapoint_gravcomp}
+
+
+def _renamed(task, name):
+    return task.replace(spec=task.spec.replace(name=name))
+
+
+# The paper's exploration variances (Section 5.2), read two ways.
+PAPER_GAIN_SIGMA2 = 1e-4
+PAPER_DOOR_TRAJ_SIGMA2 = 10.0
+
+
+def phantom_switch_paper_noise(**overrides):
+    """The switch with the paper's gain variance 1e-4 gamma^n, gamma = 0.98, in Nm/rad."""
+    from pi2jax.tasks import phantom_switch
+
+    task = phantom_switch.make_task(sigma2_gain=PAPER_GAIN_SIGMA2, gamma=0.98, **overrides)
+    return _renamed(task, "phantom_switch_paper_noise")
+
+
+def phantom_switch_paper_noise_relative(**overrides):
+    """The paper's 1e-4 read as a variance relative to K_max^2 (gains normalised to [0, 1])."""
+    from pi2jax.tasks import phantom_switch
+
+    sigma2 = PAPER_GAIN_SIGMA2 * phantom_switch.K_MAX ** 2
+    task = phantom_switch.make_task(sigma2_gain=sigma2, gamma=0.98, **overrides)
+    return _renamed(task, "phantom_switch_paper_noise_relative")
+
+
+def cbi_door_paper_noise(**overrides):
+    """The door with the paper's variances: 10 gamma^n (trajectories) and 1e-4 gamma^n (gains,
+    Nm/rad), gamma = 0.99."""
+    from pi2jax.tasks import cbi_door
+
+    task = cbi_door.make_task(sigma2_traj=PAPER_DOOR_TRAJ_SIGMA2, sigma2_gain=PAPER_GAIN_SIGMA2,
+                              gamma=0.99, **overrides)
+    return _renamed(task, "cbi_door_paper_noise")
+
+
+def cbi_door_paper_noise_relative(**overrides):
+    """The door's paper variances with the gains' 1e-4 relative to K_max^2."""
+    from pi2jax.tasks import cbi_door
+
+    task = cbi_door.make_task(sigma2_traj=PAPER_DOOR_TRAJ_SIGMA2,
+                              sigma2_gain=PAPER_GAIN_SIGMA2 * cbi_door.K_MAX ** 2, gamma=0.99,
+                              **overrides)
+    return _renamed(task, "cbi_door_paper_noise_relative")
+
+
+def phantom_switch_margin(**overrides):
+    """The switch whose cost asks for the lever 0.1 rad past its threshold (a margin)."""
+    from pi2jax.tasks import phantom_switch
+
+    return _renamed(phantom_switch.make_task(margin=0.1, **overrides), "phantom_switch_margin")
+
+
+def phantom_switch_noise_per_step(**overrides):
+    """The switch with exploration noise drawn per time step (the paper's Table 1 epsilon_t)."""
+    from pi2jax.tasks import phantom_switch
+
+    task = phantom_switch.make_task(noise_per_step=True, **overrides)
+    return _renamed(task, "phantom_switch_noise_per_step")
+
+
+def phantom_switch_8_rollouts(**overrides):
+    """The switch with 8 new + 8 elite roll-outs per update instead of 4 + 4."""
+    from pi2jax.tasks import phantom_switch
+
+    overrides = {"n_rollouts": 8, "n_elite": 8} | overrides
+    return _renamed(phantom_switch.make_task(**overrides), "phantom_switch_8_rollouts")
+
+
+VARIANTS |= {f.__name__: f for f in (
+    phantom_switch_paper_noise, phantom_switch_paper_noise_relative, cbi_door_paper_noise,
+    cbi_door_paper_noise_relative, phantom_switch_margin, phantom_switch_noise_per_step,
+    phantom_switch_8_rollouts)}

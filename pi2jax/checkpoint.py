@@ -22,7 +22,7 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed,
     """Write ``directory/checkpoint.npz`` atomically. state: a PI2State (NumPy or JAX arrays; with a
     leading seed axis S for S learners); n_failed, rows: JSON-able (an int and a list of row dicts, or
     one per learner); skipped: like n_failed, whether the last update was skipped;
-    snapshots: {update: {"q", "q_d", "kp", "sites"}} (arrays), or a list of S of those."""
+    snapshots: {update: {"q", "q_d", "kp", "sites", "qpos"}} (arrays), or a list of S of those."""
     arrays = {f"theta_{g}": np.asarray(v) for g, v in state.theta.items()}
     arrays |= {f"elite_samples_{g}": np.asarray(v) for g, v in state.elite_samples.items()}
     arrays |= {name: np.asarray(getattr(state, name)) for name in _STATE}
@@ -59,10 +59,16 @@ def load(directory: Path) -> dict:
     state = {"theta": {g: data[f"theta_{g}"] for g in groups},
              "elite_samples": {g: data[f"elite_samples_{g}"] for g in groups}}
     state |= {name: data[name] for name in _STATE}
-    fields = ("q", "q_d", "kp", "sites")
     if meta.pop("per_learner", False):
-        snapshots = [{u: {k: data[f"snap{s}_{u}_{k}"] for k in fields} for u in ups} for s, ups in enumerate(meta["snapshots"])]
+        snapshots = [{u: _snapshot(data, f"snap{s}_{u}_") for u in ups}
+                     for s, ups in enumerate(meta["snapshots"])]
     else:
-        snapshots = {u: {k: data[f"snap_{u}_{k}"] for k in fields} for u in meta["snapshots"]}
+        snapshots = {u: _snapshot(data, f"snap_{u}_") for u in meta["snapshots"]}
     meta.setdefault("skipped", 0)
     return {**meta, "snapshots": snapshots, "key": data["key"], "state": state}
+
+
+def _snapshot(data: dict, prefix: str) -> dict:
+    """One snapshot's arrays {field: array}: every key of data that starts with prefix (e.g.
+    "snap_30_"), whatever fields it was saved with (checkpoints before "qpos" lack it)."""
+    return {k[len(prefix):]: v for k, v in data.items() if k.startswith(prefix)}

@@ -3,18 +3,31 @@
 This is the only module of :mod:`pi2jax` that imports matplotlib. It selects the
 non-interactive ``Agg`` backend before pyplot is imported, takes plain NumPy
 arrays (no JAX), validates array shapes before drawing anything, writes PNG
-files at 120 dpi and closes every figure it creates.
+files at 120 dpi, at most :data:`MAX_WIDTH_IN` inches wide (at most four panels
+per row), and closes every figure it creates. Each function returns the (closed)
+:class:`matplotlib.figure.Figure` it saved, for inspection: its data lines carry the
+snapshot's label as ``gid`` (references ``"<label> reference"``), event lines the mark's
+label, joint limits ``"joint limit"``, success markers ``"achieved"``/``"not achieved"``.
 
 Functions
 ---------
-learning_curve      Figures 3, 5, 9, 11 (right): cost per update, linear and log axis.
-trajectories        Figures 4, 12: joint angles (top row) and gain schedules (bottom row).
-gain_schedules      Figures 7, 10: gain schedules only, one panel per joint.
+learning_curve      Figures 3, 5, 9, 11 (right): cost per update, linear and log axis, and
+                    a strip of per-update success markers for tasks with a success term.
+learning_curve_seeds  the learning curve of S learners: median and interquartile band.
+trajectories        Figures 4, 12: joint angles and gain schedules, per joint one angle
+                    panel above one gain panel.
+gain_schedules      Figures 7, 10, 12: gain schedules only, one panel per joint.
+object_angle        Figures 9, 11: the lever's or the door's angle against time.
 end_effector_paths  Figure 6: end-effector path projected on the x-y, x-z and y-z planes.
-throughput          benchmarks/throughput.py: roll-out steps/s against K per method, log-log, one panel per task.
+throughput          benchmarks/throughput.py: roll-out steps/s against K per method, log-log,
+                    one panel per task.
 
-Line styles follow the paper: ``"thin"`` (initial policy, thin black line),
-``"dashed"`` (intermediate update) and ``"thick"`` (final policy, thick solid line).
+Line styles follow the paper: ``"thin"`` (initial policy), ``"dashed"`` (intermediate
+update) and ``"thick"`` (final policy). The thick line is drawn lowest and in colour, the
+thin black line on top of it, so that the initial policy stays visible where the two agree.
+Vertical lines (:class:`TimeMark`) mark task events: the via-point time (grey, dotted) and
+when an object starts to move in a snapshot's roll-out (dash-dotted, in that snapshot's
+colour).
 """
 
 from __future__ import annotations
@@ -22,7 +35,8 @@ from __future__ import annotations
 import math
 import os
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from typing import NamedTuple
 
 import matplotlib
@@ -31,34 +45,60 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 __all__ = [
     "STYLES",
     "Snapshot",
+    "TimeMark",
     "end_effector_paths",
     "gain_schedules",
     "learning_curve",
+    "learning_curve_seeds",
+    "object_angle",
     "throughput",
     "trajectories",
 ]
 
 DPI = 120
+MAX_WIDTH_IN = 12.0  # 1440 px at DPI: legible when shown ~900 px wide
+MAX_COLUMNS = 4
 COLUMN_WIDTH_IN = 4.0
 ROW_HEIGHT_IN = 3.0
+LIMIT_NEAR_RAD = 0.3  # a joint limit is drawn when it lies within this of the plotted data
+SUCCESS_TOL = 1e-6  # a success-term cost at or below this counts as "task achieved"
 
-#: Line properties of the snapshot styles of the paper's figures (plus "dotted" for a second intermediate).
-STYLES: dict[str, dict] = {
-    "thin": dict(color="black", linestyle="-", linewidth=0.9),
-    "dashed": dict(color="black", linestyle="--", linewidth=1.4),
-    "dotted": dict(color="0.35", linestyle=":", linewidth=1.8),  # a second intermediate update
-    "thick": dict(color="black", linestyle="-", linewidth=2.6),
+#: Matplotlib settings of every figure: fonts that stay legible at README width.
+RC = {
+    "font.size": 12, "axes.titlesize": 13, "axes.labelsize": 12, "xtick.labelsize": 11,
+    "ytick.labelsize": 11, "legend.fontsize": 11, "figure.titlesize": 14,
+    "axes.axisbelow": True,
 }
-REFERENCE_ALPHA = 0.4
+
+#: Line properties of the snapshot styles (plus "dotted" for a second intermediate update).
+#: zorder: the final (thick) line lowest, the initial (thin) line on top.
+STYLES: dict[str, dict] = {
+    "thin": dict(color="black", linestyle="-", linewidth=1.1, zorder=4.0),
+    "dashed": dict(color="tab:orange", linestyle="--", linewidth=1.7, zorder=3.0),
+    "dotted": dict(color="tab:green", linestyle=":", linewidth=2.0, zorder=3.0),
+    "thick": dict(color="tab:blue", linestyle="-", linewidth=3.4, zorder=2.0),
+}
+REFERENCE_ALPHA = 0.45
+REFERENCE_WIDTH = 1.6
+REFERENCE_ZORDER = 1.5  # the faint references below every measured line
+MARK_ZORDER = 1.2  # vertical event lines and joint limits below the data
 VIA_POINT_STYLE = dict(
     marker="o", markersize=9, markerfacecolor="yellow", markeredgecolor="black",
     markeredgewidth=1.2, linestyle="none", zorder=5,
 )
+EVENT_STYLE = dict(color="0.3", linestyle=":", linewidth=1.6, zorder=MARK_ZORDER)
+MARK_WIDTHS = {"thin": 1.0, "dashed": 1.3, "dotted": 1.3, "thick": 2.0}
+LIMIT_STYLE = dict(color="0.5", linestyle="--", linewidth=1.0, zorder=MARK_ZORDER)
+THRESHOLD_STYLE = dict(color="tab:red", linestyle="--", linewidth=1.3, zorder=MARK_ZORDER)
+SUCCESS_STYLE = dict(marker="o", markersize=6, color="tab:green", linestyle="none")
+FAILURE_STYLE = dict(marker="x", markersize=6, color="tab:red", linestyle="none",
+                     markeredgewidth=1.6)
 X_LABELS = {"update": "number of updates", "rollouts": "number of roll-outs"}
 
 
@@ -78,6 +118,22 @@ class Snapshot(NamedTuple):
     q_d: np.ndarray
     kp: np.ndarray
     style: str = "thick"
+
+
+class TimeMark(NamedTuple):
+    """A vertical line at a time on every time-axis panel.
+
+    Attributes:
+        label: legend text, e.g. ``"via-point"`` or ``"lever moves (update 100)"``; marks
+            sharing a label share one legend entry.
+        t: time [s].
+        style: ``None`` for an event of the task (grey, dotted), or the snapshot style of
+            the roll-out the event belongs to (dash-dotted, in that style's colour).
+    """
+
+    label: str
+    t: float
+    style: str | None = None
 
 
 # --------------------------------------------------------------------------- helpers
@@ -126,7 +182,8 @@ def _joint_names(joint_names: Sequence[str]) -> list[str]:
 
 
 def _snapshot_arrays(snapshots: Sequence[Snapshot], n: int, d: int, fields: Sequence[str]):
-    """Validate that the given fields of every snapshot have shape (n, d)."""
+    """Validate that the given fields of every snapshot have shape (n, d); a list of
+    {field: (n, d) array}, one per snapshot."""
     if len(snapshots) == 0:
         raise ValueError("snapshots must not be empty")
     out = []
@@ -146,6 +203,49 @@ def _snapshot_arrays(snapshots: Sequence[Snapshot], n: int, d: int, fields: Sequ
     return out
 
 
+def _marks(marks: Sequence[TimeMark]) -> list[TimeMark]:
+    """Validate the time marks: a list of TimeMark with float t."""
+    out = []
+    for k, m in enumerate(marks):
+        if len(m) != 3 and len(m) != 2:
+            raise ValueError(f"marks[{k}] must be (label, t[, style]), got {m!r}")
+        mark = TimeMark(*m)
+        if mark.style is not None:
+            _style(f"marks[{k}]", mark.style)
+        out.append(mark._replace(label=str(mark.label), t=float(mark.t)))
+    return out
+
+
+def _limits(limits, d: int) -> list[tuple[float, float] | None]:
+    """Validate D joint limits: (lo, hi) [rad] or None (unlimited) per joint."""
+    if limits is None:
+        return [None] * d
+    if len(limits) != d:
+        raise ValueError(f"limits must have D = {d} entries ((lo, hi) or None), got {len(limits)}")
+    out = []
+    for j, lim in enumerate(limits):
+        if lim is None:
+            out.append(None)
+            continue
+        if len(lim) != 2:
+            raise ValueError(f"limits[{j}] must be (lo, hi) or None, got {lim!r}")
+        out.append((float(lim[0]), float(lim[1])))
+    return out
+
+
+@contextmanager
+def _figure(path: str | os.PathLike, width_in: float, height_in: float) -> Iterator[Figure]:
+    """A constrained-layout figure under :data:`RC`, saved to path and closed on exit."""
+    with plt.rc_context(RC):
+        fig = plt.figure(figsize=(min(width_in, MAX_WIDTH_IN), height_in), dpi=DPI,
+                         layout="constrained")
+        try:
+            yield fig
+            _save(fig, path)
+        finally:
+            plt.close(fig)
+
+
 def _save(fig, path: str | os.PathLike) -> None:
     parent = os.path.dirname(os.fspath(path))
     if parent:
@@ -153,54 +253,91 @@ def _save(fig, path: str | os.PathLike) -> None:
     fig.savefig(path, dpi=DPI, format="png")
 
 
-def _grid(n_panels: int, max_cols: int = 4) -> tuple[int, int]:
-    """(rows, cols): a single row up to max_cols panels, otherwise two or more rows."""
+def _grid(n_panels: int, max_cols: int = MAX_COLUMNS) -> tuple[int, int]:
+    """(rows, cols): a single row up to max_cols panels, otherwise two or more rows
+    (5 or 6 panels: 2 x 3, 7 or 8: 2 x 4)."""
     if n_panels <= max_cols:
         return 1, n_panels
     cols = min(max_cols, math.ceil(n_panels / 2))
     return math.ceil(n_panels / cols), cols
 
 
-def _snapshot_handles(styles_labels, reference: bool = False, via: bool = False):
-    handles = [Line2D([], [], label=label, **_style(label, style)) for label, style in styles_labels]
+def _panel_width(ncol: int) -> float:
+    """Width of a row of ncol panels [in], at most MAX_WIDTH_IN."""
+    return min(COLUMN_WIDTH_IN * ncol, MAX_WIDTH_IN)
+
+
+def _by_zorder(snapshots, arrays):
+    """(snapshot, arrays) pairs, the lowest zorder (thick, final) first."""
+    pairs = list(zip(snapshots, arrays))
+    return sorted(pairs, key=lambda p: STYLES[p[0].style]["zorder"])
+
+
+def _mark_style(style: str | None) -> dict:
+    if style is None:
+        return EVENT_STYLE
+    return dict(color=STYLES[style]["color"], linestyle="-.", linewidth=MARK_WIDTHS[style],
+                zorder=MARK_ZORDER)
+
+
+def _draw_marks(ax, marks: Sequence[TimeMark]) -> None:
+    for m in marks:
+        ax.axvline(m.t, gid=m.label, **_mark_style(m.style))
+
+
+def _draw_limits(ax, limit: tuple[float, float] | None, data: np.ndarray) -> bool:
+    """Horizontal lines at the joint limits within LIMIT_NEAR_RAD of data (any shape);
+    True when one was drawn."""
+    finite = data[np.isfinite(data)]
+    if limit is None or finite.size == 0:
+        return False
+    lo, hi = finite.min() - LIMIT_NEAR_RAD, finite.max() + LIMIT_NEAR_RAD
+    near = [v for v in limit if lo <= v <= hi]
+    for v in near:
+        ax.axhline(v, gid="joint limit", **LIMIT_STYLE)
+    return bool(near)
+
+
+def _snapshot_handles(styles_labels, reference: bool = False, via: bool = False,
+                      marks: Sequence[TimeMark] = (), limit: bool = False):
+    """Legend handles: the snapshots (initial first), then the reference, via-points,
+    time marks (one per label) and joint limits."""
+    handles = [Line2D([], [], label=label, **_style(label, style))
+               for label, style in styles_labels]
     if reference:
-        handles.append(Line2D([], [], color="black", alpha=REFERENCE_ALPHA, linewidth=1.4,
-                              label="reference $q_d$ (faint)"))
+        handles.append(Line2D([], [], label="reference $q_d$ (faint)",
+                              **_reference_style(STYLES["thick"])))
     if via:
         handles.append(Line2D([], [], label="via-point", **VIA_POINT_STYLE))
+    seen = set()
+    for m in marks:
+        if m.label not in seen:
+            seen.add(m.label)
+            handles.append(Line2D([], [], label=m.label, **_mark_style(m.style)))
+    if limit:
+        handles.append(Line2D([], [], label="joint limit", **LIMIT_STYLE))
     return handles
 
 
-def _figure_legend(fig, handles) -> None:
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 5),
+def _legend(fig, handles, spare=None) -> None:
+    """The legend in the spare axis (a hidden panel of the grid) if given, else below."""
+    if spare is not None:
+        spare.axis("off")
+        spare.legend(handles=handles, loc="center", frameon=False)
+        return
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4),
                frameon=False)
+
+
+def _labels(snapshots) -> list[tuple[str, str]]:
+    return [(s.label, s.style) for s in snapshots]
 
 
 # --------------------------------------------------------------------------- learning curve
 
 
-def learning_curve(history: Mapping[str, np.ndarray], path: str | os.PathLike, *,
-                   components: Sequence[str] = (), title: str = "", x: str = "update") -> None:
-    """Learning curve like the paper's Figure 3 (left: linear, right: log y axis).
-
-    Args:
-        history: 1-D columns of equal length U: ``"update"`` (0 = initial policy),
-            ``"rollouts"`` (roll-outs executed so far), ``"cost"`` (total cost of the
-            noiseless evaluation roll-out) and ``"cost_<name>"`` for every name in
-            ``components``. Only the columns used (``x``, ``"cost"``, components) are
-            required.
-        path: output PNG file.
-        components: cost component names, e.g. ``("via", "gain", "acc")``, drawn with
-            the total cost on the log panel. Non-positive / non-finite values are
-            masked (not drawn) there.
-        title: optional figure title.
-        x: column used as abscissa, ``"update"`` or ``"rollouts"`` (any other column
-            name is allowed and used verbatim as axis label).
-
-    Raises:
-        ValueError: on missing columns, non-1-D columns or columns of unequal length.
-    """
-    keys = [x, "cost"] + [f"cost_{c}" for c in components]
+def _history_columns(history: Mapping[str, np.ndarray], keys: Sequence[str]) -> dict:
+    """{key: (U,) array} of the given columns, checked 1-D, non-empty and of equal length."""
     missing = [k for k in keys if k not in history]
     if missing:
         raise ValueError(f"history lacks column(s) {missing}; has {sorted(history)}")
@@ -208,61 +345,121 @@ def learning_curve(history: Mapping[str, np.ndarray], path: str | os.PathLike, *
     lengths = {k: v.shape[0] for k, v in cols.items()}
     if len(set(lengths.values())) != 1:
         raise ValueError(f"history columns must have equal length U, got {lengths}")
-    if lengths["cost"] == 0:
+    if lengths[keys[0]] == 0:
         raise ValueError("history columns are empty (U=0)")
+    return cols
 
+
+def _positive(v: np.ndarray) -> np.ndarray:
+    return np.where(np.isfinite(v) & (v > 0), v, np.nan)
+
+
+def _draw_log_panel(ax, xs, cols, components, marker) -> None:
+    """Total cost and its components (U,) each on a log axis; non-positive values masked."""
+    ax.set_yscale("log")
+    v = _positive(cols["cost"])
+    ax.plot(xs, v, color="black", linewidth=1.8, marker=marker, markersize=3,
+            label="total" if np.any(np.isfinite(v)) else "total (all $\\leq$ 0)")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    anything = np.any(np.isfinite(v))
+    for i, c in enumerate(components):
+        v = _positive(cols[f"cost_{c}"])
+        anything = anything or np.any(np.isfinite(v))
+        label = c if np.any(np.isfinite(v)) else f"{c} (all $\\leq$ 0)"
+        ax.plot(xs, v, color=colors[i % len(colors)], linewidth=1.2, marker=marker,
+                markersize=2.5, label=label)
+    if not anything:
+        ax.set_ylim(0.1, 10.0)  # nothing positive to show; keep a valid log range
+    ax.set_title("cost components (log)")
+    ax.legend(fontsize="small")
+
+
+def _draw_success_strip(ax, xs: np.ndarray, achieved: np.ndarray) -> None:
+    """One marker per update (U,): filled green circle where achieved, red cross where not."""
+    ax.plot(xs[achieved], np.zeros(int(achieved.sum())), gid="achieved", **SUCCESS_STYLE)
+    ax.plot(xs[~achieved], np.zeros(int((~achieved).sum())), gid="not achieved",
+            **FAILURE_STYLE)
+    ax.set_ylim(-1.0, 1.0)
+    ax.set_yticks([0.0], ["task achieved"])
+    ax.tick_params(axis="y", length=0)
+    ax.grid(True, axis="x", alpha=0.3)
+
+
+def learning_curve(history: Mapping[str, np.ndarray], path: str | os.PathLike, *,
+                   components: Sequence[str] = (), title: str = "", x: str = "update",
+                   success: str | None = None) -> Figure:
+    """Learning curve like the paper's Figure 3 (left: linear, right: log y axis).
+
+    Args:
+        history: 1-D columns of equal length U: ``"update"`` (0 = initial policy),
+            ``"rollouts"`` (roll-outs executed so far), ``"cost"`` (total cost of the
+            noiseless evaluation roll-out) and ``"cost_<name>"`` for every name in
+            ``components``. Only the columns used (``x``, ``"cost"``, components,
+            ``success``) are required.
+        path: output PNG file.
+        components: cost component names, e.g. ``("via", "gain", "acc")``, drawn with
+            the total cost on the log panel. Non-positive / non-finite values are
+            masked (not drawn) there.
+        title: optional figure title.
+        x: column used as abscissa, ``"update"`` or ``"rollouts"`` (any other column
+            name is allowed and used verbatim as axis label).
+        success: optional column of a success term (e.g. ``"cost_switch"``): where it is
+            at most :data:`SUCCESS_TOL` the task was achieved. Drawn as a strip of one
+            marker per update under the linear panel, labelled "task achieved".
+
+    Returns:
+        The saved and closed figure (axes: linear, log, then the strip if any).
+
+    Raises:
+        ValueError: on missing columns, non-1-D columns or columns of unequal length.
+    """
+    keys = ["cost", x] + [f"cost_{c}" for c in components] + ([success] if success else [])
+    cols = _history_columns(history, list(dict.fromkeys(keys)))
     xs = cols[x]
     marker = "o" if xs.size <= 30 else None
-    total = np.where(np.isfinite(cols["cost"]), cols["cost"], np.nan)
-
-    def positive(v):
-        return np.where(np.isfinite(v) & (v > 0), v, np.nan)
-
-    fig, (ax_lin, ax_log) = plt.subplots(
-        1, 2, figsize=(2 * COLUMN_WIDTH_IN + 1, ROW_HEIGHT_IN + 0.5), sharex=True,
-        layout="constrained")
-    try:
+    height = ROW_HEIGHT_IN + 0.5 + (0.7 if success else 0.0)
+    with _figure(path, 2 * COLUMN_WIDTH_IN + 1, height) as fig:
+        if success:
+            grid = fig.add_gridspec(2, 2, height_ratios=(1.0, 0.16))
+            ax_lin = fig.add_subplot(grid[0, 0])
+            ax_log = fig.add_subplot(grid[:, 1], sharex=ax_lin)
+            ax_ok = fig.add_subplot(grid[1, 0], sharex=ax_lin)
+        else:
+            ax_lin, ax_log = fig.subplots(1, 2, sharex=True)
+        total = np.where(np.isfinite(cols["cost"]), cols["cost"], np.nan)
         ax_lin.plot(xs, total, color="black", linewidth=1.8, marker=marker, markersize=3)
         ax_lin.set_title("total cost (linear)")
         ax_lin.set_ylabel("cost")
-
-        ax_log.set_yscale("log")
-        v = positive(cols["cost"])
-        ax_log.plot(xs, v, color="black", linewidth=1.8, marker=marker, markersize=3,
-                    label="total" if np.any(np.isfinite(v)) else "total (all $\\leq$ 0)")
-        colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-        for i, c in enumerate(components):
-            v = positive(cols[f"cost_{c}"])
-            label = c if np.any(np.isfinite(v)) else f"{c} (all $\\leq$ 0)"
-            ax_log.plot(xs, v, color=colors[i % len(colors)], linewidth=1.2, marker=marker,
-                        markersize=2.5, label=label)
-        if not np.any(np.isfinite(positive(cols["cost"]))) and not any(
-                np.any(np.isfinite(positive(cols[f"cost_{c}"]))) for c in components):
-            ax_log.set_ylim(0.1, 10.0)  # nothing positive to show; keep a valid log range
-        ax_log.set_title("cost components (log)")
-        ax_log.legend(fontsize="small")
-
+        _draw_log_panel(ax_log, xs, cols, components, marker)
         for ax in (ax_lin, ax_log):
             ax.set_xlabel(X_LABELS.get(x, x))
             ax.grid(True, which="major", alpha=0.3)
+        if success:
+            achieved = np.isfinite(cols[success]) & (cols[success] <= SUCCESS_TOL)
+            _draw_success_strip(ax_ok, xs, achieved)
+            ax_lin.set_xlabel("")
+            ax_lin.tick_params(labelbottom=False)
+            ax_ok.set_xlabel(X_LABELS.get(x, x))
         if title:
             fig.suptitle(title)
-        _save(fig, path)
-    finally:
-        plt.close(fig)
+    return fig
 
 
 def learning_curve_seeds(updates: np.ndarray, costs: np.ndarray, path: str | os.PathLike, *,
-                         title: str = "", seeds: Sequence[int] | None = None) -> None:
-    """Learning curve of S independent learners: median and interquartile band over seeds, each seed thin.
+                         title: str = "", seeds: Sequence[int] | None = None) -> Figure:
+    """Learning curve of S independent learners: median and interquartile band over seeds,
+    each seed thin.
 
     Args:
         updates: (U,) update index (0 = initial policy).
-        costs: (S, U) cost of each learner's noiseless evaluation roll-out; non-finite entries are
-            left out of the median and the quartiles.
+        costs: (S, U) cost of each learner's noiseless evaluation roll-out; non-finite
+            entries are left out of the median and the quartiles.
         path: output PNG file.
         title: optional figure title.
         seeds: (S,) the seeds, for the legend (default 0..S-1).
+
+    Returns:
+        The saved and closed figure.
 
     Raises:
         ValueError: when the shapes do not agree or there are no updates.
@@ -270,120 +467,190 @@ def learning_curve_seeds(updates: np.ndarray, costs: np.ndarray, path: str | os.
     xs = _array("updates", updates, 1)
     c = _array("costs", costs, 2)
     if c.shape[1] != xs.shape[0] or xs.shape[0] == 0:
-        raise ValueError(f"costs must be (S, U) with U = len(updates) = {xs.shape[0]} > 0, got {c.shape}")
+        raise ValueError(
+            f"costs must be (S, U) with U = len(updates) = {xs.shape[0]} > 0, got {c.shape}")
     c = np.where(np.isfinite(c), c, np.nan)
     seeds = list(range(c.shape[0])) if seeds is None else list(seeds)
     with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # an update where every seed failed: NaN
+        warnings.simplefilter("ignore", RuntimeWarning)  # an update where every seed failed
         q25, q50, q75 = np.nanpercentile(c, [25, 50, 75], axis=0)
-    fig, axes = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN + 1, ROW_HEIGHT_IN + 0.5), sharex=True,
-                             layout="constrained")
-    try:
+    with _figure(path, 2 * COLUMN_WIDTH_IN + 1, ROW_HEIGHT_IN + 0.5) as fig:
+        axes = fig.subplots(1, 2, sharex=True)
         for ax, log in zip(axes, (False, True)):
-            pos = (lambda v: np.where(v > 0, v, np.nan)) if log else (lambda v: v)
+            pos = _positive if log else (lambda v: v)
             for row in c:
                 ax.plot(xs, pos(row), color="0.75", linewidth=0.6)
             ax.fill_between(xs, pos(q25), pos(q75), color="C0", alpha=0.3, linewidth=0,
                             label="interquartile range")
-            ax.plot(xs, pos(q50), color="C0", linewidth=1.8, label=f"median of {c.shape[0]} seeds")
+            ax.plot(xs, pos(q50), color="C0", linewidth=1.8,
+                    label=f"median of {c.shape[0]} seeds")
             if log:
                 ax.set_yscale("log")
             ax.set_title("total cost (log)" if log else "total cost (linear)")
             ax.set_xlabel(X_LABELS["update"])
             ax.set_ylabel("cost")
             ax.grid(True, which="major", alpha=0.3)
-        axes[0].plot([], [], color="0.75", linewidth=0.6, label=f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}")
+        seed_label = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}"
+        axes[0].plot([], [], color="0.75", linewidth=0.6, label=seed_label)
         axes[0].legend(fontsize="small")
         if title:
             fig.suptitle(title)
-        _save(fig, path)
-    finally:
-        plt.close(fig)
+    return fig
 
 
 # --------------------------------------------------------------------------- joint space
 
 
-def _draw_gains(ax, t, snapshots, arrays, j) -> None:
-    for snap, arr in zip(snapshots, arrays):
-        ax.plot(t, arr["kp"][:, j], **STYLES[snap.style])
-    ax.set_xlabel("t [s]")
+def _draw_gains(ax, t, snapshots, arrays, j, marks=()) -> None:
+    """Gain schedules kp[:, j] (N,) of every snapshot, the final one lowest."""
+    for snap, arr in _by_zorder(snapshots, arrays):
+        ax.plot(t, arr["kp"][:, j], gid=snap.label, **STYLES[snap.style])
+    _draw_marks(ax, marks)
     ax.grid(True, alpha=0.3)
+
+
+def _draw_angles(ax, t, snapshots, arrays, j, vias, limit, marks) -> bool:
+    """Joint angle q[:, j] and faint reference q_d[:, j] (N,) of every snapshot, via-points
+    (joint, t, q) of joint j, time marks and nearby joint limits; True if a limit was drawn."""
+    for snap, arr in _by_zorder(snapshots, arrays):
+        st = STYLES[snap.style]
+        ax.plot(t, arr["q_d"][:, j], gid=f"{snap.label} reference", **_reference_style(st))
+        ax.plot(t, arr["q"][:, j], gid=snap.label, **st)
+    for jv, tv, qv in vias:
+        if jv == j:
+            ax.plot([tv], [qv], **VIA_POINT_STYLE)
+    _draw_marks(ax, marks)
+    data = np.concatenate([np.concatenate([a["q"][:, j], a["q_d"][:, j]]) for a in arrays])
+    ax.grid(True, alpha=0.3)
+    return _draw_limits(ax, limit, data)
+
+
+def _reference_style(st: dict) -> dict:
+    """The faint reference line of a snapshot style: same colour and dashes, at most 1.6
+    wide, below every measured line."""
+    return {**st, "alpha": REFERENCE_ALPHA, "linewidth": min(st["linewidth"], REFERENCE_WIDTH),
+            "zorder": REFERENCE_ZORDER}
+
+
+def _via_points(via_points, d: int) -> list[tuple[int, float, float]]:
+    vias = []
+    for k, vp in enumerate(via_points):
+        if len(vp) != 3:
+            raise ValueError(
+                f"via_points[{k}] must be (joint_index, time_s, angle_rad), got {vp!r}")
+        j = int(vp[0])
+        if not 0 <= j < d:
+            raise ValueError(f"via_points[{k}] joint index {j} out of range for D={d}")
+        vias.append((j, float(vp[1]), float(vp[2])))
+    return vias
+
+
+def _joint_axes(fig, n: int, nested: bool):
+    """Axes of n joints on a grid of at most MAX_COLUMNS columns: a list of n (angle, gain)
+    pairs (angle None unless nested: angle panel above gain panel), the spare panel of the
+    grid for the legend (or None) and the number of columns."""
+    nrow, ncol = _grid(n)
+    per = 2 if nested else 1
+    grid = fig.add_gridspec(per * nrow, ncol)
+    first, pairs = None, []
+    for i in range(n):
+        r, c = divmod(i, ncol)
+        ax_k = fig.add_subplot(grid[per * r + per - 1, c], sharex=first)
+        first = first or ax_k
+        ax_q = fig.add_subplot(grid[per * r, c], sharex=first) if nested else None
+        pairs.append((ax_q, ax_k))
+    spare = None
+    if n < nrow * ncol:
+        r, c = divmod(n, ncol)
+        spare = fig.add_subplot(grid[per * r:, c:])
+    return pairs, spare, ncol
+
+
+def _label_joint_axes(pairs, names, ncol) -> None:
+    """Titles (joint names), y labels on the first column, t [s] under the lowest panels;
+    a gains-only panel with a panel below it shows no time tick labels."""
+    n = len(pairs)
+    for i, ((ax_q, ax_k), name) in enumerate(zip(pairs, names)):
+        (ax_q or ax_k).set_title(name, fontweight="bold")
+        if ax_q is not None:
+            ax_q.tick_params(labelbottom=False)
+        if i % ncol == 0:
+            ax_k.set_ylabel("$K_P$ [Nm/rad]")
+            if ax_q is not None:
+                ax_q.set_ylabel("q [rad]")
+        if i + ncol >= n:  # no panel below this one
+            ax_k.set_xlabel("t [s]")
+        elif ax_q is None:
+            ax_k.tick_params(labelbottom=False)
 
 
 def trajectories(t: np.ndarray, snapshots: Sequence[Snapshot], path: str | os.PathLike, *,
                  joint_names: Sequence[str],
                  via_points: Sequence[tuple[int, float, float]] = (),
-                 joints: Sequence[int] | None = None, title: str = "") -> None:
-    """Joint trajectories and gain schedules like the paper's Figure 4.
+                 joints: Sequence[int] | None = None, title: str = "",
+                 marks: Sequence[TimeMark] = (),
+                 limits: Sequence[tuple[float, float] | None] | None = None) -> Figure:
+    """Joint trajectories and gain schedules like the paper's Figures 4 and 12.
 
-    One column per joint (or per entry of ``joints``); top row joint angle q against
-    time, with the reference q_d drawn faintly (alpha 0.4) in the same style; bottom
-    row the gain schedule kp against time.
+    Per joint (or per entry of ``joints``) the joint angle q against time, with the
+    reference q_d drawn faintly (alpha 0.45, at most 1.6 wide) in the same colour, above
+    the gain schedule kp against time. Up to four joints per row; more wrap onto further
+    rows (6 joints: 2 x 3, 7: 2 x 4 with the legend in the spare cell).
 
     Args:
         t: (N,) time [s].
         snapshots: each with q, q_d, kp of shape (N, D) and a style in
-            ``"thin"``/``"dashed"``/``"thick"``.
+            ``"thin"``/``"dashed"``/``"dotted"``/``"thick"``.
         path: output PNG file.
-        joint_names: D names (defines D), used as column titles.
+        joint_names: D names (defines D), used as panel titles.
         via_points: (joint_index, time_s, angle_rad) triples, drawn as yellow circles
             on the angle panel of that joint (skipped if that joint is not shown).
         joints: indices of the joints to show; default all D.
         title: optional figure title.
+        marks: vertical lines at task events (via-point time, motion onset), on every panel.
+        limits: D joint ranges (lo, hi) [rad] or None; a limit is drawn (grey, dashed) on
+            the angle panel when within :data:`LIMIT_NEAR_RAD` of the plotted angles.
+
+    Returns:
+        The saved and closed figure.
 
     Raises:
-        ValueError: on inconsistent shapes, unknown styles, bad joint indices.
+        ValueError: on inconsistent shapes, unknown styles, bad joint indices, via-points,
+            marks or limits.
     """
     t = _time(t)
     names = _joint_names(joint_names)
     d = len(names)
     arrays = _snapshot_arrays(snapshots, t.size, d, ("q", "q_d", "kp"))
     sel = _select_joints(joints, d)
-    vias = []
-    for k, vp in enumerate(via_points):
-        if len(vp) != 3:
-            raise ValueError(f"via_points[{k}] must be (joint_index, time_s, angle_rad), got {vp!r}")
-        j = int(vp[0])
-        if not 0 <= j < d:
-            raise ValueError(f"via_points[{k}] joint index {j} out of range for D={d}")
-        vias.append((j, float(vp[1]), float(vp[2])))
-
-    ncol = len(sel)
-    fig, axes = plt.subplots(2, ncol, figsize=(COLUMN_WIDTH_IN * ncol, 2 * ROW_HEIGHT_IN + 0.6),
-                             sharex=True, squeeze=False, layout="constrained")
-    try:
-        for c, j in enumerate(sel):
-            ax_q, ax_k = axes[0, c], axes[1, c]
-            for snap, arr in zip(snapshots, arrays):
-                st = STYLES[snap.style]
-                ax_q.plot(t, arr["q_d"][:, j], alpha=REFERENCE_ALPHA, **st)
-                ax_q.plot(t, arr["q"][:, j], **st)
-            for jv, tv, qv in vias:
-                if jv == j:
-                    ax_q.plot([tv], [qv], **VIA_POINT_STYLE)
-            ax_q.set_title(names[j])
-            ax_q.grid(True, alpha=0.3)
-            _draw_gains(ax_k, t, snapshots, arrays, j)
-        axes[0, 0].set_ylabel("q [rad]")
-        axes[1, 0].set_ylabel("$K_P$ [Nm/rad]")
-        labels = [(s.label, s.style) for s in snapshots]
-        _figure_legend(fig, _snapshot_handles(labels, reference=True,
-                                              via=any(jv in sel for jv, _, _ in vias)))
+    vias = _via_points(via_points, d)
+    marks = _marks(marks)
+    lims = _limits(limits, d)
+    nrow, ncol = _grid(len(sel))
+    height = (2.4 if nrow > 1 else 2.9) * 2 * nrow + 0.9
+    with _figure(path, _panel_width(ncol), height) as fig:
+        pairs, spare, ncol = _joint_axes(fig, len(sel), nested=True)
+        limit_drawn = False
+        for (ax_q, ax_k), j in zip(pairs, sel):
+            limit_drawn |= _draw_angles(ax_q, t, snapshots, arrays, j, vias, lims[j], marks)
+            _draw_gains(ax_k, t, snapshots, arrays, j, marks)
+        _label_joint_axes(pairs, [names[j] for j in sel], ncol)
+        handles = _snapshot_handles(_labels(snapshots), reference=True,
+                                    via=any(jv in sel for jv, _, _ in vias), marks=marks,
+                                    limit=limit_drawn)
+        _legend(fig, handles, spare)
         if title:
             fig.suptitle(title)
-        _save(fig, path)
-    finally:
-        plt.close(fig)
+    return fig
 
 
 def gain_schedules(t: np.ndarray, snapshots: Sequence[Snapshot], path: str | os.PathLike, *,
                    joint_names: Sequence[str], joints: Sequence[int] | None = None,
-                   title: str = "") -> None:
-    """Gain schedules only, one panel per joint (paper's Figures 7 and 10).
+                   title: str = "", marks: Sequence[TimeMark] = ()) -> Figure:
+    """Gain schedules only, one panel per joint (paper's Figures 7, 10 and 12).
 
     Up to four panels are placed in one row; more are wrapped onto two or more rows
-    (e.g. six joints: 2 x 3).
+    (e.g. six joints: 2 x 3; seven: 2 x 4 with the legend in the spare cell).
 
     Args:
         t: (N,) time [s].
@@ -393,42 +660,116 @@ def gain_schedules(t: np.ndarray, snapshots: Sequence[Snapshot], path: str | os.
         joint_names: D names (defines D), used as panel titles.
         joints: indices of the joints to show; default all D.
         title: optional figure title.
+        marks: vertical lines at task events (via-point time, motion onset).
+
+    Returns:
+        The saved and closed figure.
 
     Raises:
-        ValueError: on inconsistent shapes, unknown styles, bad joint indices.
+        ValueError: on inconsistent shapes, unknown styles, bad joint indices or marks.
     """
     t = _time(t)
     names = _joint_names(joint_names)
     d = len(names)
     arrays = _snapshot_arrays(snapshots, t.size, d, ("kp",))
     sel = _select_joints(joints, d)
-
+    marks = _marks(marks)
     nrow, ncol = _grid(len(sel))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(COLUMN_WIDTH_IN * ncol, ROW_HEIGHT_IN * nrow + 0.6),
-                             squeeze=False, layout="constrained")
-    try:
-        flat = axes.ravel()
-        for c, j in enumerate(sel):
-            _draw_gains(flat[c], t, snapshots, arrays, j)
-            flat[c].set_title(names[j])
-            if c % ncol == 0:
-                flat[c].set_ylabel("$K_P$ [Nm/rad]")
-        for ax in flat[len(sel):]:
-            ax.set_visible(False)
-        _figure_legend(fig, _snapshot_handles([(s.label, s.style) for s in snapshots]))
+    height = (2.6 if nrow > 1 else ROW_HEIGHT_IN) * nrow + 0.9
+    with _figure(path, _panel_width(ncol), height) as fig:
+        pairs, spare, ncol = _joint_axes(fig, len(sel), nested=False)
+        for (_, ax_k), j in zip(pairs, sel):
+            _draw_gains(ax_k, t, snapshots, arrays, j, marks)
+        _label_joint_axes(pairs, [names[j] for j in sel], ncol)
+        _legend(fig, _snapshot_handles(_labels(snapshots), marks=marks), spare)
         if title:
             fig.suptitle(title)
-        _save(fig, path)
-    finally:
-        plt.close(fig)
+    return fig
+
+
+# --------------------------------------------------------------------------- objects
+
+
+def object_angle(t: np.ndarray, curves: Sequence[tuple[str, np.ndarray, str]],
+                 path: str | os.PathLike, *, threshold: float, threshold_label: str,
+                 ylabel: str = "angle [rad]", marks: Sequence[TimeMark] = (),
+                 title: str = "") -> Figure:
+    """An object's angle against time (the lever of the switch, the door), one curve per
+    snapshot, with the success threshold (paper's Figures 9 and 11).
+
+    Args:
+        t: (N,) time [s].
+        curves: entries (label, angle, style) with angle of shape (N,) [rad] and a snapshot
+            style; drawn with the final (thick) curve lowest.
+        path: output PNG file.
+        threshold: the angle of success [rad], drawn as a horizontal red dashed line.
+        threshold_label: its legend text, e.g. ``"switch threshold"``.
+        ylabel: y axis label.
+        marks: vertical lines, e.g. when the object starts to move in each snapshot.
+        title: optional figure title.
+
+    Returns:
+        The saved and closed figure.
+
+    Raises:
+        ValueError: if there is no curve, an angle is not (N,) or a style is unknown.
+    """
+    t = _time(t)
+    if len(curves) == 0:
+        raise ValueError("curves must not be empty")
+    entries = []
+    for i, entry in enumerate(curves):
+        if len(entry) != 3:
+            raise ValueError(f"curves[{i}] must be (label, angle, style), got {len(entry)} items")
+        label, angle, style = entry
+        who = f"curves[{i}] ({label!r})"
+        angle = _array(f"{who} angle", angle, 1)
+        if angle.shape != t.shape:
+            raise ValueError(f"{who} angle has shape {angle.shape}, expected (N,) = {t.shape}")
+        entries.append((str(label), angle, style, _style(who, style)))
+    marks = _marks(marks)
+    with _figure(path, 2 * COLUMN_WIDTH_IN, ROW_HEIGHT_IN + 1.2) as fig:
+        ax = fig.subplots()
+        for label, angle, _, st in sorted(entries, key=lambda e: e[3]["zorder"]):
+            ax.plot(t, angle, gid=label, **st)
+        ax.axhline(float(threshold), gid="threshold", **THRESHOLD_STYLE)
+        _draw_marks(ax, marks)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        handles = _snapshot_handles([(label, style) for label, _, style, _ in entries],
+                                    marks=marks)
+        handles.append(Line2D([], [], label=threshold_label, **THRESHOLD_STYLE))
+        ax.legend(handles=handles, loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False)
+        if title:
+            fig.suptitle(title)
+    return fig
 
 
 # --------------------------------------------------------------------------- task space
 
 
+def _xyz_entries(snapshots_xyz) -> list:
+    """Validated (label, (N, 3) positions, style, line properties) entries."""
+    if len(snapshots_xyz) == 0:
+        raise ValueError("snapshots_xyz must not be empty")
+    entries = []
+    for i, entry in enumerate(snapshots_xyz):
+        if len(entry) != 3:
+            raise ValueError(
+                f"snapshots_xyz[{i}] must be (label, x, style), got {len(entry)} items")
+        label, xyz, style = entry
+        who = f"snapshots_xyz[{i}] ({label!r})"
+        xyz = _array(f"{who} positions", xyz, 2)
+        if xyz.shape[1] != 3 or xyz.shape[0] < 1:
+            raise ValueError(f"{who} positions have shape {xyz.shape}, expected (N, 3)")
+        entries.append((str(label), xyz, style, _style(who, style)))
+    return entries
+
+
 def end_effector_paths(snapshots_xyz: Sequence[tuple[str, np.ndarray, str]],
                        path: str | os.PathLike, *, via_point: np.ndarray | None = None,
-                       title: str = "") -> None:
+                       title: str = "") -> Figure:
     """End-effector paths projected on the x-y, x-z and y-z planes (paper's Figure 6).
 
     Args:
@@ -440,21 +781,13 @@ def end_effector_paths(snapshots_xyz: Sequence[tuple[str, np.ndarray, str]],
         via_point: optional (3,) task-space via-point [m], drawn as a yellow circle.
         title: optional figure title.
 
+    Returns:
+        The saved and closed figure.
+
     Raises:
         ValueError: if an entry is not (label, (N, 3) array, style) or via_point is not (3,).
     """
-    if len(snapshots_xyz) == 0:
-        raise ValueError("snapshots_xyz must not be empty")
-    entries = []
-    for i, entry in enumerate(snapshots_xyz):
-        if len(entry) != 3:
-            raise ValueError(f"snapshots_xyz[{i}] must be (label, x, style), got {len(entry)} items")
-        label, xyz, style = entry
-        who = f"snapshots_xyz[{i}] ({label!r})"
-        xyz = _array(f"{who} positions", xyz, 2)
-        if xyz.shape[1] != 3 or xyz.shape[0] < 1:
-            raise ValueError(f"{who} positions have shape {xyz.shape}, expected (N, 3)")
-        entries.append((str(label), xyz, style, _style(who, style)))
+    entries = _xyz_entries(snapshots_xyz)
     if via_point is not None:
         via_point = np.asarray(via_point, dtype=float)
         if via_point.shape != (3,):
@@ -462,14 +795,13 @@ def end_effector_paths(snapshots_xyz: Sequence[tuple[str, np.ndarray, str]],
 
     planes = [(0, 1), (0, 2), (1, 2)]
     axis_names = "xyz"
-    fig, axes = plt.subplots(1, 3, figsize=(3 * COLUMN_WIDTH_IN, COLUMN_WIDTH_IN + 0.6),
-                             layout="constrained")
-    try:
+    with _figure(path, 3 * COLUMN_WIDTH_IN, COLUMN_WIDTH_IN + 0.6) as fig:
+        axes = fig.subplots(1, 3)
         for ax, (a, b) in zip(axes, planes):
-            for _, xyz, _, st in entries:
+            for _, xyz, _, st in sorted(entries, key=lambda e: e[3]["zorder"]):
                 ax.plot(xyz[:, a], xyz[:, b], **st)
                 ax.plot(xyz[:1, a], xyz[:1, b], marker="s", markersize=4, color="black",
-                        linestyle="none")
+                        linestyle="none", zorder=5)
             if via_point is not None:
                 ax.plot([via_point[a]], [via_point[b]], **VIA_POINT_STYLE)
             ax.set_xlabel(f"{axis_names[a]} [m]")
@@ -481,12 +813,10 @@ def end_effector_paths(snapshots_xyz: Sequence[tuple[str, np.ndarray, str]],
                                     via=via_point is not None)
         handles.append(Line2D([], [], marker="s", markersize=4, color="black",
                               linestyle="none", label="start"))
-        _figure_legend(fig, handles)
+        _legend(fig, handles)
         if title:
             fig.suptitle(title)
-        _save(fig, path)
-    finally:
-        plt.close(fig)
+    return fig
 
 
 #: Line properties of the throughput benchmark's methods.
@@ -498,10 +828,12 @@ METHOD_STYLES: dict[str, dict] = {
 }
 
 
-def throughput(rows: Sequence[Mapping], path: str | os.PathLike, *, title: str | None = None) -> None:
+def throughput(rows: Sequence[Mapping], path: str | os.PathLike, *,
+               title: str | None = None) -> Figure:
     """Roll-out steps/s against K (log-log), one panel per task, one line per method.
 
-    rows: dicts with "task", "method", "K" and "steps_per_s" (benchmarks/throughput.py's results).
+    rows: dicts with "task", "method", "K" and "steps_per_s" (benchmarks/throughput.py's
+    results). Returns the saved and closed figure.
     """
     if not rows:
         raise ValueError("throughput: no rows to plot")
@@ -509,21 +841,24 @@ def throughput(rows: Sequence[Mapping], path: str | os.PathLike, *, title: str |
         if any(key not in r for r in rows):
             raise ValueError(f"throughput: every row needs {key!r}")
     tasks = list(dict.fromkeys(r["task"] for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
     n_rows, n_cols = _grid(len(tasks))
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(COLUMN_WIDTH_IN * n_cols, ROW_HEIGHT_IN * n_rows), squeeze=False)
-    for ax, task in zip(axes.flat, tasks):
-        for method in dict.fromkeys(r["method"] for r in rows):
-            pts = sorted((r["K"], r["steps_per_s"]) for r in rows if r["task"] == task and r["method"] == method)
-            if pts:
-                k, sps = zip(*pts)
-                ax.loglog(k, sps, label=method, **METHOD_STYLES.get(method, {}))
-        ax.set_title(task)
-        ax.set_xlabel("roll-outs per update K")
-        ax.set_ylabel("roll-out steps / s")
-        ax.grid(True, which="both", alpha=0.3)
-    for ax in list(axes.flat)[len(tasks):]:
-        ax.set_visible(False)
-    axes.flat[0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-    _save(fig, path)
+    with _figure(path, _panel_width(n_cols), ROW_HEIGHT_IN * n_rows + 0.4) as fig:
+        axes = fig.subplots(n_rows, n_cols, squeeze=False)
+        for ax, task in zip(axes.flat, tasks):
+            for method in methods:
+                pts = sorted((r["K"], r["steps_per_s"]) for r in rows
+                             if r["task"] == task and r["method"] == method)
+                if pts:
+                    k, sps = zip(*pts)
+                    ax.loglog(k, sps, label=method, **METHOD_STYLES.get(method, {}))
+            ax.set_title(task)
+            ax.set_xlabel("roll-outs per update K")
+            ax.set_ylabel("roll-out steps / s")
+            ax.grid(True, which="both", alpha=0.3)
+        for ax in list(axes.flat)[len(tasks):]:
+            ax.set_visible(False)
+        axes.flat[0].legend(fontsize=8)
+        if title:
+            fig.suptitle(title)
+    return fig

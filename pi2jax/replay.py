@@ -47,10 +47,25 @@ def _renderer(model):
                       f"{reason}); install Debian's libegl1 (EGL) or libosmesa6 (OSMesa) and set MUJOCO_GL=egl or osmesa")
 
 
-def simulate(task, q_d, qd_d, kp, kd, renderer=None) -> dict:
+def _noise_std(value, n_dofs: int, name: str) -> np.ndarray:
+    """A sensor-noise standard deviation, a scalar or (D,), as a (D,) float64 array."""
+    std = np.broadcast_to(np.asarray(value, float), (n_dofs,))
+    if not np.all(np.isfinite(std)) or np.any(std < 0):
+        raise ValueError(f"{name} must be finite and >= 0, not {value!r}")
+    return std
+
+
+def simulate(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_noise=0.0,
+             rng=None) -> dict:
     """The PD law of Eq. 20 around mj_step from the task's start state. Arrays (N, D) float64.
     Returns the record {q, qdot, qpos, qvel, sites, torque} with the conventions of pi2jax.rollout.Record,
-    plus "frames": (F, H, W, 3) uint8 images at 25 frames/s when a ``mujoco.Renderer`` is given."""
+    plus "frames": (F, H, W, 3) uint8 images at 25 frames/s when a ``mujoco.Renderer`` is given.
+
+    q_noise, qdot_noise: standard deviations [rad, rad/s], scalars or (D,), of white Gaussian sensor
+    noise added at each control step to the q and qdot that the PD law reads (drawn from ``rng``, a
+    ``numpy.random.Generator``, q first then qdot; None: a fresh unseeded one). The record keeps the
+    true state; its torque is the one applied. The "bias" feed-forward reads the true state. With
+    both at 0 (the default) nothing is drawn and the result is that of the noiseless law."""
     import mujoco
 
     from pi2jax.model_source import open_model
@@ -66,6 +81,10 @@ def simulate(task, q_d, qd_d, kp, kd, renderer=None) -> dict:
     n = q_d.shape[0]
     rec = {"q": np.empty((n, len(qi))), "qdot": np.empty((n, len(qi))), "qpos": np.empty((n, m.nq)),
            "qvel": np.empty((n, m.nv)), "sites": np.empty((n, len(si), 3)), "torque": np.empty((n, len(qi)))}
+    sq, sqd = _noise_std(q_noise, len(qi), "q_noise"), _noise_std(qdot_noise, len(qi), "qdot_noise")
+    noisy_q, noisy_qd = bool(np.any(sq > 0)), bool(np.any(sqd > 0))
+    if (noisy_q or noisy_qd) and rng is None:
+        rng = np.random.default_rng()
     frames, every = [], max(1, round(1.0 / (FPS * spec.dmp.dt)))
     for i in range(n):
         if renderer is not None and i % every == 0:
@@ -73,7 +92,9 @@ def simulate(task, q_d, qd_d, kp, kd, renderer=None) -> dict:
             frames.append(renderer.render().copy())
         q, qdot = d.qpos[qi], d.qvel[di]
         ff = (d.qfrc_bias - d.qfrc_gravcomp)[di] if w.feedforward == "bias" else 0.0
-        tau = np.clip(-kp[i] * (q - q_d[i]) - kd[i] * (qdot - qd_d[i]) + ff, -lim, lim)
+        q_read = q + sq * rng.standard_normal(len(qi)) if noisy_q else q
+        qdot_read = qdot + sqd * rng.standard_normal(len(qi)) if noisy_qd else qdot
+        tau = np.clip(-kp[i] * (q_read - q_d[i]) - kd[i] * (qdot_read - qd_d[i]) + ff, -lim, lim)
         rec["q"][i], rec["qdot"][i], rec["qpos"][i], rec["qvel"][i], rec["torque"][i] = q, qdot, d.qpos, d.qvel, tau
         d.ctrl[ai] = tau
         for _ in range(w.n_substeps):
@@ -102,6 +123,48 @@ def score(task, rec: dict, plan) -> tuple[float, dict, dict]:
     return cost, components, summary
 
 
+def load_checked(path, task_name: str | None = None):
+    """Load the policy file ``path`` and build and check its task (``task_name``, default: the one
+    the policy records). Returns (policy: the file's arrays as a dict, task, [q_d, qd_d, kp, kd]:
+    (N, D) float64 each). Raises ValueError with one line (the messages of ``python -m
+    pi2jax.replay``) when the file cannot be read, is not a policy, or does not fit the task (name,
+    joints, control period, shape, model version) or holds non-finite values."""
+    from pi2jax import model_source
+    from pi2jax import policy as policy_file
+    from pi2jax.tasks import make_task
+
+    try:
+        policy = policy_file.load(path)
+    except ValueError as err:
+        raise ValueError(str(err).replace("cannot read ", "cannot read --policy ", 1)) from None
+    learned_on = str(policy["task"])
+    ref = str(policy["task_ref"]) if "task_ref" in policy else learned_on
+    name = task_name or ref
+    try:
+        task = make_task(name)  # an unknown task or module: the same one-line ValueError
+    except (ValueError, FileNotFoundError) as err:
+        raise ValueError(str(err)) from None
+    spec = task.spec
+    n, d = spec.dmp.n_steps, spec.dmp.n_dofs
+    if spec.name != learned_on:
+        raise ValueError(f"{path} was learned on task {learned_on!r}, not {spec.name!r}")
+    if (list(policy["joint_names"]) != list(spec.joint_names)
+            or abs(float(policy["dt"]) - spec.dmp.dt) > 1e-12):
+        raise ValueError(f"{path} does not match task {name}: joints or control period differ")
+    if policy["q_d"].shape != (n, d):
+        shape = policy["q_d"].shape
+        raise ValueError(f"{path} has q_d of shape {shape}, task {name} needs {(n, d)}")
+    model_file = spec.model_file
+    model_name = (model_source.describe(model_file) if model_source.is_xml_text(model_file)
+                  else Path(model_file).name)
+    if str(policy["model_sha256"]) not in ("", model_source.sha256(spec.model_file)):
+        raise ValueError(f"{path} was learned on another version of {model_name} (SHA-256 differs)")
+    arrays = [np.asarray(policy[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
+    if not all(np.all(np.isfinite(a)) for a in arrays):
+        raise ValueError(f"{path} holds non-finite values")
+    return policy, task, arrays
+
+
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if args.render is not None:
@@ -112,38 +175,16 @@ def main(argv=None) -> int:
         return 2
 
     from pi2jax import model_source
-    from pi2jax import policy as policy_file
 
     try:
-        policy = policy_file.load(args.policy)
+        policy, task, arrays = load_checked(args.policy, args.task)
     except ValueError as err:
-        return error(str(err).replace("cannot read ", "cannot read --policy ", 1))
-    learned_on = str(policy["task"])
-    ref = str(policy["task_ref"]) if "task_ref" in policy else learned_on
-    name = args.task or ref
+        return error(str(err))
+    spec = task.spec
 
     import jax.numpy as jnp
 
     from pi2jax.rollout import Plan
-    from pi2jax.tasks import make_task
-
-    try:
-        task = make_task(name)  # an unknown task or module: the same one-line ValueError
-    except (ValueError, FileNotFoundError) as err:
-        return error(str(err))
-    spec = task.spec
-    if spec.name != learned_on:
-        return error(f"{args.policy} was learned on task {learned_on!r}, not {spec.name!r}")
-    if list(policy["joint_names"]) != list(spec.joint_names) or abs(float(policy["dt"]) - spec.dmp.dt) > 1e-12:
-        return error(f"{args.policy} does not match task {name}: joints or control period differ")
-    if policy["q_d"].shape != (spec.dmp.n_steps, spec.dmp.n_dofs):
-        return error(f"{args.policy} has q_d of shape {policy['q_d'].shape}, task {name} needs {(spec.dmp.n_steps, spec.dmp.n_dofs)}")
-    model_name = model_source.describe(spec.model_file) if model_source.is_xml_text(spec.model_file) else Path(spec.model_file).name
-    if str(policy["model_sha256"]) not in ("", model_source.sha256(spec.model_file)):
-        return error(f"{args.policy} was learned on another version of {model_name} (SHA-256 differs)")
-    arrays = [np.asarray(policy[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
-    if not all(np.all(np.isfinite(a)) for a in arrays):
-        return error(f"{args.policy} holds non-finite values")
 
     renderer = None
     if args.render is not None:

@@ -35,8 +35,10 @@ class TaskSpec:
     bound_gain_weights: also clip the gain weights theta_K to [K_min, K_max] after each update (the gains
     themselves are always clipped, footnote 3); snapshots: updates whose evaluation the CLI keeps for
     the figures (the last update always); figures: which of "trajectories", "gain_schedules",
-    "end_effector_paths" the CLI draws besides the learning curve; engine: what runs the roll-outs,
-    "mjx" or a :class:`pi2jax.native_engine.NativeEngine` (set it with ``native_engine.use_engine``).
+    "end_effector_paths", "object_angle" (the lever's or door's angle, found from the cost keys
+    switch_qpos/threshold or door_qpos/psi_max) the CLI draws besides the learning curve;
+    engine: what runs the roll-outs, "mjx" or a :class:`pi2jax.native_engine.NativeEngine` (set it
+    with ``native_engine.use_engine``).
     """
 
     name: str

@@ -13,6 +13,7 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -134,9 +135,11 @@ def _resolve(args):
 
 
 def _snapshot(evaluation) -> dict:
-    """What the figures need of one evaluation roll-out (NumPy)."""
+    """What the figures need of one evaluation roll-out (NumPy): "q", "q_d", "kp" (N, D), "sites"
+    (N, n_sites, 3) and "qpos" (N, nq), the whole model's positions (the lever's or door's angle)."""
     return {"q": np.asarray(evaluation.record.q), "q_d": np.asarray(evaluation.plan.q_d),
-            "kp": np.asarray(evaluation.plan.kp), "sites": np.asarray(evaluation.record.sites)}
+            "kp": np.asarray(evaluation.plan.kp), "sites": np.asarray(evaluation.record.sites),
+            "qpos": np.asarray(evaluation.record.qpos)}
 
 
 def _write_history(path, rows):
@@ -357,28 +360,140 @@ def _write_all_figures(out, dirs, task, rows, snapshots, seeds):
 
 
 def _write_figures(out, task, rows, snapshots):
+    """One learner's figures in ``out``: the learning curve of its history rows and, per
+    ``spec.figures``, the figures of its snapshots {update: :func:`_snapshot`}."""
     from pi2jax import plots
 
-    spec = task.spec
+    spec, c, dt = task.spec, task.hyper.cost, task.spec.dmp.dt
     history = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    plots.learning_curve(history, out / "learning_curve.png", components=spec.components, title=spec.name)
-    t = np.arange(spec.dmp.n_steps) * spec.dmp.dt
+    plots.learning_curve(history, out / "learning_curve.png", components=spec.components,
+                         title=spec.name, success=_success_column(spec, history))
+    t = np.arange(spec.dmp.n_steps) * dt
     ups = sorted(snapshots)
-    middle = ups[1:-1]
-    styles = {ups[0]: "thin", ups[-1]: "thick"} | {u: ("dashed", "dotted")[i % 2] for i, u in enumerate(middle)}
-    snaps = [plots.Snapshot(f"update {u}", snapshots[u]["q"], snapshots[u]["q_d"], snapshots[u]["kp"], styles[u]) for u in ups]
-    c = task.hyper.cost
+    styles = _snapshot_styles(ups)
+    snaps = [plots.Snapshot(f"update {u}", snapshots[u]["q"], snapshots[u]["q_d"],
+                            snapshots[u]["kp"], styles[u]) for u in ups]
+    obj = _object(c)
+    angles = _object_angles(obj, snapshots) if obj else {}
+    onsets = _onset_marks(obj, angles, styles, dt) if obj else []
+    marks = _via_marks(c, dt) + onsets
     if "trajectories" in spec.figures:
-        via = []
-        if "via_step" in c and "via_joint" in c:
-            via = [(int(j), float(s) * spec.dmp.dt, float(v)) for j, s, v in zip(c["via_joint"], c["via_step"], c["via_target"])]
-        plots.trajectories(t, snaps, out / "trajectories.png", joint_names=spec.joint_names, via_points=via, title=spec.name)
+        plots.trajectories(t, snaps, out / "trajectories.png", joint_names=spec.joint_names,
+                           via_points=_via_points(c, dt), title=spec.name, marks=marks,
+                           limits=_joint_limits(task))
     if "gain_schedules" in spec.figures:
-        plots.gain_schedules(t, snaps, out / "gain_schedules.png", joint_names=spec.joint_names, title=spec.name)
+        plots.gain_schedules(t, snaps, out / "gain_schedules.png", joint_names=spec.joint_names,
+                             title=spec.name, marks=marks)
     if "end_effector_paths" in spec.figures:
         paths = [(f"update {u}", snapshots[u]["sites"][:, 0], styles[u]) for u in ups]
         via_point = np.asarray(c["via_point"]) if "via_point" in c else None
-        plots.end_effector_paths(paths, out / "end_effector_paths.png", via_point=via_point, title=spec.name)
+        plots.end_effector_paths(paths, out / "end_effector_paths.png", via_point=via_point,
+                                 title=spec.name)
+    if "object_angle" in spec.figures and angles:
+        curves = [(f"update {u}", angles[u], styles[u]) for u in sorted(angles)]
+        plots.object_angle(t, curves, out / "object_angle.png", threshold=obj.threshold,
+                           threshold_label=obj.threshold_label, ylabel=obj.ylabel, marks=onsets,
+                           title=spec.name)
+
+
+def _snapshot_styles(ups) -> dict:
+    """{update: line style} of the sorted snapshot updates: the first thin, the last thick, the
+    ones between dashed and dotted in turn."""
+    middle = {u: ("dashed", "dotted")[i % 2] for i, u in enumerate(ups[1:-1])}
+    return {ups[0]: "thin", **middle, ups[-1]: "thick"}
+
+
+def _success_column(spec, history) -> str | None:
+    """The history column of a task's terminal success term ("cost_switch", "cost_door": zero,
+    or at most 1e-6, when the task is achieved), or None."""
+    return next((f"cost_{n}" for n in spec.components
+                 if n in SUCCESS_TERMS and f"cost_{n}" in history), None)
+
+
+def _via_points(cost, dt) -> list:
+    """(joint, t [s], angle [rad]) of per-joint via-points (cost keys via_joint, via_step,
+    via_target: (V,) each), drawn as circles."""
+    if not {"via_joint", "via_step", "via_target"} <= set(cost):
+        return []
+    return [(int(j), float(s) * dt, float(v))
+            for j, s, v in zip(cost["via_joint"], cost["via_step"], cost["via_target"])]
+
+
+def _via_marks(cost, dt) -> list:
+    """A "via-point" time mark (label, t [s], None) for one task-space via-point time (a scalar
+    cost key via_step); per-joint via-points (arrays) are drawn as circles instead."""
+    if "via_step" in cost and np.ndim(cost["via_step"]) == 0:
+        return [("via-point", float(cost["via_step"]) * dt, None)]
+    return []
+
+
+SUCCESS_TERMS = ("switch", "door")
+LEVER_MOVES_RAD = 0.02  # the switch's lever counts as moving this far from rest (phantom_switch)
+DOOR_MOVES_RAD = 0.005  # the door counts as moving this far open (cbi_door.DOOR_MOVES)
+
+
+class _Object(NamedTuple):
+    """The object a task moves: its name, qpos address, success threshold [rad], the distance
+    from rest that counts as moving [rad] (signed: opening only, else either way), and texts."""
+
+    name: str
+    qpos: int
+    threshold: float
+    moves: float
+    signed: bool
+    ylabel: str
+    threshold_label: str
+
+
+def _object(cost) -> _Object | None:
+    """The switch's lever or the door, found from the task's cost parameters; None if neither."""
+    if "switch_qpos" in cost and "threshold" in cost:
+        return _Object("lever", int(cost["switch_qpos"]), float(cost["threshold"]),
+                       LEVER_MOVES_RAD, False, "lever angle [rad]", "switch threshold")
+    if "door_qpos" in cost and "psi_max" in cost:
+        return _Object("door", int(cost["door_qpos"]), float(cost["psi_max"]), DOOR_MOVES_RAD,
+                       True, "door angle $\\psi$ [rad]", "$\\psi_{max}$ (success)")
+    return None
+
+
+def _object_angles(obj, snapshots) -> dict:
+    """{update: (N,) the object's angle [rad]} of the snapshots that kept "qpos" (N, nq); a
+    snapshot from an older checkpoint without it is left out."""
+    return {u: np.asarray(s["qpos"])[:, obj.qpos] for u, s in snapshots.items() if "qpos" in s}
+
+
+def _onset(obj, angle) -> int | None:
+    """The first step at which the object's angle (N,) is further than obj.moves from rest."""
+    moved = angle - angle[0]
+    steps = np.flatnonzero((moved if obj.signed else np.abs(moved)) > obj.moves)
+    return int(steps[0]) if steps.size else None
+
+
+def _onset_marks(obj, angles, styles, dt) -> list:
+    """Time marks (label, t [s], style) of when the object starts to move in each snapshot."""
+    marks = []
+    for u in sorted(angles):
+        step = _onset(obj, angles[u])
+        if step is not None:
+            marks.append((f"{obj.name} moves (update {u})", step * dt, styles[u]))
+    return marks
+
+
+def _joint_limits(task) -> list | None:
+    """(D,) range (lo, hi) [rad] of each controlled joint from the model, None for a joint
+    without limits; None when the model does not say."""
+    m = task.model
+    try:
+        adr, kind, limited, rng = (np.asarray(getattr(m, k)) for k in
+                                   ("jnt_qposadr", "jnt_type", "jnt_limited", "jnt_range"))
+    except AttributeError:
+        return None
+    out = []
+    for q in task.spec.wiring.qpos_idx:
+        ids = np.flatnonzero((adr == q) & ((kind == 2) | (kind == 3)))  # mjJNT_SLIDE, mjJNT_HINGE
+        ok = ids.size and bool(limited[ids[0]])
+        out.append((float(rng[ids[0], 0]), float(rng[ids[0], 1])) if ok else None)
+    return out
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@
     M_ii the diagonal of mj_fullM (armature included): at the start pose M_ii = (1.922, 2.102, 0.4951,
     0.0565, 0.0273, 0.0201) kg m^2, so xi = (2.773, 2.900, 1.407, 0.475, 0.331, 0.284).
     Checked with mj_step and tau = -K_P (q - q_d) - xi sqrt(K_P) (qdot - qdot_d), min-jerk reference
-    (these numbers were measured with gravcomp="1", i.e. without the gravity load on the PD):
+    (these numbers were measured with gravcomp="1", as the model is now):
       K_P x1: stable; rms tracking error (0.074, 0.026, 0.007, 0.013, 0.009, 0.038) rad; |tau| <= 14 Nm
               (no step at a torque limit); ee at t = 0.5 s 0.155 m from the via-point.
       K_P x5: stable; rms error (0.024, 0.008, 0.002, 0.003, 0.002, 0.008) rad; |tau| <= 16 Nm; 0.104 m.
@@ -53,16 +53,16 @@
     K = 4) of a lax.scan of 500 mjx.step with this PD compiles in 6-9 s and runs 2.0e4-3.2e4 steps/s; its ee
     at t = 0.5 s agrees with the C result to 1e-4 m.
 
-  GRAVITY: on and NOT compensated (gravcomp="0" on every moving body): the PD law of the paper's Eq. 20
-    holds the arm against gravity. This follows the paper, Section 5.1.3: "The second joint (GA2) has the
-    most work to perform, as it must support the weight of all the more distal links. Its gains are by
-    far the highest". At the midpoint pose the gravity torque on GA2 is 43.7 Nm, i.e. 0.73 rad of sag at
-    60 Nm/rad; the learned trajectory and gains compensate for it. (The real LWR's joint impedance
-    controller adds its own gravity model; set gravcomp="1" on the bodies to model that instead: the arm
-    is then gravity-free, GA2 no longer carries the highest gains, and the via-point is reached in fewer
-    updates, see REPRODUCTION.md.)
+  GRAVITY: on, and compensated (gravcomp="1" on every moving body): MuJoCo applies each body's gravity
+    torque as a passive force, i.e. a perfect gravity feed-forward T_ff of the paper's Eq. 20, as the real
+    LWR's joint impedance controller adds its own gravity model. The PD law then only tracks. The task
+    sets another fraction with kuka_viapoint.make_task(gravity_compensation=...): at 0 the PD law alone
+    holds the arm (at the midpoint pose the gravity torque on GA2 is 43.7 Nm, i.e. 0.73 rad of sag at
+    60 Nm/rad), and the arm ends resting on GA2's lower limit once learning lowers the gains after the
+    via-point (REPRODUCTION.md has both measured).
     NOTE for controllers: with gravcomp="1", MuJoCo puts gravcomp in qfrc_passive while qfrc_bias still
-    contains the full gravity torque; pi2jax's "bias" feed-forward uses qfrc_bias - qfrc_gravcomp.
+    contains the full gravity torque; pi2jax's "bias" feed-forward uses qfrc_bias - qfrc_gravcomp. A real
+    controller replaying a policy adds its own gravity compensation.
 
   COLLISIONS: none. Every geom has contype=conaffinity=0 and contact is disabled; the geoms (capsules etc.)
     are visual only and carry no mass (inertiafromgeom="false", every body has an explicit inertial).
@@ -125,7 +125,7 @@
          [GAZ16]: m = 4.195 kg, com (-0.0216, 0.01, -0.0377). Link 1 only turns about A1 (= its y axis),
          so only I_yy = 0.001893 [GAZ16] acts; its I_xx, I_zz, off-diagonals (all 0.01, a bound, not
          positive definite) are replaced by 0.01, 0.01, 0 (ESTIMATE, no effect on the dynamics). -->
-    <body name="link1" pos="0 0 0.3105" quat="0.7071067811865476 0.7071067811865476 0 0" gravcomp="0">
+    <body name="link1" pos="0 0 0.3105" quat="0.7071067811865476 0.7071067811865476 0 0" gravcomp="1">
       <joint name="GA1" type="hinge" axis="0 1 0" limited="true" range="-2.9670597283903604 2.9670597283903604"
              armature="0.1" damping="0.674" actuatorfrclimited="true" actuatorfrcrange="-176 176"/>
       <inertial pos="-0.0216387515 0.01 -0.0376881829" mass="4.1948152162" fullinertia="0.01 0.0018932828 0.01 0 0 0"/>
@@ -134,7 +134,7 @@
            com (0.0003, -0.0041, 0.0824), I (xx yy zz xy xz yz) = (0.04741, 0.05, 0.001602, -6.2e-6,
            1.166e-4, -9.14e-4); I_zz (about the arm axis) raised to 0.004 to satisfy the triangle
            inequality (ESTIMATE; I_yy = 0.05 is a bound of [GAZ16]). -->
-      <body name="link2" pos="0 0 0" quat="0.7071067811865476 -0.7071067811865476 0 0" gravcomp="0">
+      <body name="link2" pos="0 0 0" quat="0.7071067811865476 -0.7071067811865476 0 0" gravcomp="1">
         <joint name="GA2" type="hinge" axis="0 -1 0" limited="true" range="-2.0943951023931953 2.0943951023931953"
                armature="0.1" damping="0.747" actuatorfrclimited="true" actuatorfrcrange="-176 176"/>
         <inertial pos="0.0003284751 -0.0041132249 0.0823647642" mass="4.2996847737"
@@ -144,14 +144,14 @@
              joint, welded to link 2. [GAZ16]: m = 3.659 kg, com (0.0003, 0.1137, -0.0001), I = (0.04695,
              0.000834, 0.05, -2.71e-4, 4.1e-8, -5.77e-4); I_yy (about the arm axis) raised to 0.004 for the
              triangle inequality (ESTIMATE). -->
-        <body name="link3" pos="0 0 0.4" quat="0.7071067811865476 -0.7071067811865476 0 0" gravcomp="0">
+        <body name="link3" pos="0 0 0.4" quat="0.7071067811865476 -0.7071067811865476 0 0" gravcomp="1">
           <inertial pos="0.0002593328 0.1137431845 -0.000100257" mass="3.658530333"
                     fullinertia="0.0469510749 0.004 0.05 -0.000271431 0.0000000409 -0.000577228"/>
           <geom name="link3" type="capsule" fromto="0 0.2 0 0 0 0" size="0.06"/>
           <!-- Link 4 (A3 to A4), DH frame 4 at the elbow, z along the forearm. [GAZ16] unchanged:
                m = 2.385 kg, com (-0.0015, -0.00005, 0.1486), I = (0.01242, 0.00727, 0.00999, 2.3e-7,
                -5.19e-4, -5.48e-4). Joint A3 (GA3). -->
-          <body name="link4" pos="0 0 0" quat="0.7071067811865476 0.7071067811865476 0 0" gravcomp="0">
+          <body name="link4" pos="0 0 0" quat="0.7071067811865476 0.7071067811865476 0 0" gravcomp="1">
             <joint name="GA3" type="hinge" axis="0 1 0" limited="true" range="-2.0943951023931953 2.0943951023931953"
                    armature="0.05" damping="0.842" actuatorfrclimited="true" actuatorfrcrange="-100 100"/>
             <inertial pos="-0.0014648843 -0.0000461 0.148580959" mass="2.3846673548"
@@ -161,7 +161,7 @@
                  elbow). [GAZ16]: m = 1.704 kg, com (-0.0004, -0.0554, -0.0101), I = (0.006323, 0.001202,
                  0.007081, -2.16e-4, 6.5e-6, -0.005); I_yz = -0.005 (a bound; tensor indefinite) set to 0
                  (ESTIMATE). -->
-            <body name="link5" pos="0 0 0.39" quat="0.7071067811865476 0.7071067811865476 0 0" gravcomp="0">
+            <body name="link5" pos="0 0 0.39" quat="0.7071067811865476 0.7071067811865476 0 0" gravcomp="1">
               <joint name="GA4" type="hinge" axis="0 1 0" limited="true" range="-2.9670597283903604 2.9670597283903604"
                      armature="0.05" damping="0.838" actuatorfrclimited="true" actuatorfrcrange="-100 100"/>
               <inertial pos="-0.0003791484 -0.0553526131 -0.0101255137" mass="1.7035567183"
@@ -171,7 +171,7 @@
                    m = 0.400 kg, com (0.0021, 0.0586, -0.0448), I = (5.28e-4, 0, 0.003490, 4.8e-5,
                    -3.8e-5, -0.00106); I_yy = 0 (a bound) raised to 0.0031 and I_yz set to 0 (ESTIMATES,
                    triangle inequality). -->
-              <body name="link6" pos="0 0 0" quat="0.7071067811865476 -0.7071067811865476 0 0" gravcomp="0">
+              <body name="link6" pos="0 0 0" quat="0.7071067811865476 -0.7071067811865476 0 0" gravcomp="1">
                 <joint name="GA5" type="hinge" axis="0 -1 0" limited="true" range="-2.0943951023931953 2.0943951023931953"
                        armature="0.02" damping="0.233" actuatorfrclimited="true" actuatorfrcrange="-38 38"/>
                 <inertial pos="0.0020739022 0.0586184696 -0.044799983" mass="0.4000713156"
@@ -180,7 +180,7 @@
                 <!-- Link 7 (flange), DH frame 7 = frame 6 rotated by A6. [GAZ16]: m = 0.650 kg, com (-0.0005,
                      0.0015, 0.0716), I = (0, 3.2e-5, 1.188e-4, -5.8e-7, 0, 0); I_xx = 0 and I_yy raised to
                      7e-5 (ESTIMATE, >= I_zz/2 as for a disc). -->
-                <body name="link7" pos="0 0 0" gravcomp="0">
+                <body name="link7" pos="0 0 0" gravcomp="1">
                   <joint name="GA6" type="hinge" axis="0 0 1" limited="true" range="-2.9670597283903604 2.9670597283903604"
                          armature="0.02" damping="0.193" actuatorfrclimited="true" actuatorfrcrange="-38 38"/>
                   <inertial pos="-0.0004601303 0.0014789221 0.0715608282" mass="0.6501439811"

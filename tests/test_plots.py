@@ -165,3 +165,126 @@ def test_learning_curve_over_seeds(tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ValueError, match="costs must be"):
         plots.learning_curve_seeds(np.arange(4), costs, path)
+
+
+# --------------------------------------------------------------------------- readability
+
+D7 = ["SFE", "SAA", "HR", "EB", "WR", "WFE", "WAA"]
+
+
+def _snapshots7(t):
+    q_d = _minjerk(t, np.zeros(7), np.linspace(0.2, 1.4, 7))
+    bump = np.exp(-((t[:, None] - 0.6) / 0.15) ** 2) * np.ones(7)
+    return [plots.Snapshot("update 0", q_d, q_d, np.full((t.size, 7), 10.0), "thin"),
+            plots.Snapshot("update 30", q_d - 0.02, q_d, 10.0 + 20.0 * bump, "dashed"),
+            plots.Snapshot("update 100", q_d - 0.04, q_d, 10.0 + 40.0 * bump, "thick")]
+
+
+def _width_px(path):
+    return plt.imread(path).shape[1]
+
+
+def _lines(fig, gid):
+    return [ln for ax in fig.axes for ln in ax.get_lines() if ln.get_gid() == gid]
+
+
+def test_seven_joints_wrap_onto_a_readable_grid(tmp_path, t):
+    snaps = _snapshots7(t)
+    marks = [plots.TimeMark("door moves (update 100)", 1.2, "thick"),
+             plots.TimeMark("door moves (update 30)", 1.5, "dashed")]
+    bound = plots.MAX_WIDTH_IN * plots.DPI
+    fig = plots.trajectories(t, snaps, tmp_path / "traj.png", joint_names=D7, marks=marks)
+    assert 600 < _width_px(tmp_path / "traj.png") <= bound
+    visible = [ax for ax in fig.axes if ax.axison]
+    assert len(visible) == 2 * 7  # angle and gain panel per joint; the spare cell holds the legend
+    assert {ax.get_title() for ax in visible} >= {"SFE", "EB"}
+    assert fig.axes[-1].get_legend() is not None and not fig.axes[-1].axison
+    # a 2 x 4 grid: four distinct panel columns, the angle panels in two block rows
+    assert len({round(ax.get_position().x0, 3) for ax in visible}) == 4
+    assert len(_lines(fig, "door moves (update 100)")) == 2 * 7
+    fig = plots.gain_schedules(t, snaps, tmp_path / "gains.png", joint_names=D7, marks=marks)
+    assert _width_px(tmp_path / "gains.png") <= bound
+    assert len([ax for ax in fig.axes if ax.axison]) == 7
+    six = [s._replace(q=s.q[:, :6], q_d=s.q_d[:, :6], kp=s.kp[:, :6]) for s in snaps]
+    plots.trajectories(t, six, tmp_path / "six.png", joint_names=D7[:6])
+    assert _width_px(tmp_path / "six.png") <= bound
+    assert plt.get_fignums() == []
+
+
+def test_initial_line_is_drawn_above_the_final(tmp_path, t, snapshots):
+    fig = plots.trajectories(t, snapshots, tmp_path / "traj.png", joint_names=NAMES)
+    initial, final = _lines(fig, "update 0"), _lines(fig, "update 100")
+    assert len(initial) == len(final) == 2 * D  # angle and gain panels
+    assert min(ln.get_zorder() for ln in initial) > max(ln.get_zorder() for ln in final)
+    assert all(ln.get_color() == "black" for ln in initial)
+    assert all(ln.get_color() != "black" for ln in final)
+    assert all(ln.get_linestyle() == "--" for ln in _lines(fig, "update 30"))
+    references = _lines(fig, "update 0 reference")
+    assert max(ln.get_zorder() for ln in references) < min(ln.get_zorder() for ln in final)
+    fig = plots.gain_schedules(t, snapshots, tmp_path / "gains.png", joint_names=NAMES)
+    assert _lines(fig, "update 0")[0].get_zorder() > _lines(fig, "update 100")[0].get_zorder()
+    legend = fig.legends[0]
+    assert [x.get_text() for x in legend.get_texts()][:3] == ["update 0", "update 30", "update 100"]
+
+
+def test_joint_limits_drawn_only_near_the_data(tmp_path, t, snapshots):
+    # joint 0 moves in [-0.64, 0]: -0.8 is near, 3.0 is far; joint 1 unlimited; joint 2 far
+    limits = [(-0.8, 3.0), None, (-5.0, 5.0)]
+    fig = plots.trajectories(t, snapshots, tmp_path / "traj.png", joint_names=NAMES,
+                             limits=limits, marks=[("via-point", 0.8)])
+    drawn = _lines(fig, "joint limit")
+    assert [ln.get_ydata()[0] for ln in drawn] == [-0.8]
+    legend = [x.get_text() for x in fig.legends[0].get_texts()]
+    assert "joint limit" in legend and "via-point" in legend
+    assert len(_lines(fig, "via-point")) == 2 * D
+    fig = plots.trajectories(t, snapshots, tmp_path / "far.png", joint_names=NAMES,
+                             limits=[(-9.0, 9.0)] * D)
+    assert _lines(fig, "joint limit") == []
+    assert "joint limit" not in [x.get_text() for x in fig.legends[0].get_texts()]
+    with pytest.raises(ValueError, match="limits must have D = 3"):
+        plots.trajectories(t, snapshots, tmp_path / "a.png", joint_names=NAMES, limits=[None])
+    with pytest.raises(ValueError, match="style"):
+        plots.gain_schedules(t, snapshots, tmp_path / "b.png", joint_names=NAMES,
+                             marks=[plots.TimeMark("x", 0.5, "bold")])
+    assert plt.get_fignums() == []
+
+
+def test_learning_curve_success_strip(tmp_path):
+    u = np.arange(8)
+    switch = np.where(u >= 3, 0.0, 500.0)
+    h = {"update": u, "rollouts": 4 * u, "cost": switch + 1.0, "cost_gain": np.ones(8),
+         "cost_switch": switch}
+    plain = plots.learning_curve(h, tmp_path / "a.png", components=("gain", "switch"))
+    fig = plots.learning_curve(h, tmp_path / "b.png", components=("gain", "switch"),
+                               success="cost_switch")
+    assert len(fig.axes) == len(plain.axes) + 1
+    strip = fig.axes[-1]
+    assert [t.get_text() for t in strip.get_yticklabels()] == ["task achieved"]
+    ok, ko = _lines(fig, "achieved"), _lines(fig, "not achieved")
+    assert list(ok[0].get_xdata()) == [3, 4, 5, 6, 7] and list(ko[0].get_xdata()) == [0, 1, 2]
+    assert strip.get_shared_x_axes().joined(strip, fig.axes[0])
+    door = dict(h, cost_door=np.array([3.0, 1e-7, 0.0, np.nan, 0, 0, 0, 2.0]))
+    fig = plots.learning_curve(door, tmp_path / "c.png", success="cost_door")
+    assert list(_lines(fig, "achieved")[0].get_xdata()) == [1, 2, 4, 5, 6]
+    with pytest.raises(ValueError, match="cost_door"):
+        plots.learning_curve(h, tmp_path / "d.png", success="cost_door")
+    assert _is_png(tmp_path / "b.png") and plt.get_fignums() == []
+
+
+def test_object_angle_png(tmp_path, t):
+    lever = np.where(t > 1.0, 0.6, 0.0)
+    curves = [("update 0", np.zeros(N), "thin"), ("update 4", lever, "dashed"),
+              ("update 100", lever, "thick")]
+    fig = plots.object_angle(t, curves, tmp_path / "obj.png", threshold=0.35,
+                             threshold_label="switch threshold", ylabel="lever angle [rad]",
+                             marks=[plots.TimeMark("lever moves (update 100)", 1.0, "thick")])
+    assert _is_png(tmp_path / "obj.png")
+    assert _width_px(tmp_path / "obj.png") <= plots.MAX_WIDTH_IN * plots.DPI
+    assert _lines(fig, "threshold")[0].get_ydata()[0] == 0.35
+    assert _lines(fig, "update 0")[0].get_zorder() > _lines(fig, "update 100")[0].get_zorder()
+    with pytest.raises(ValueError, match=r"expected \(N,\)"):
+        plots.object_angle(t, [("a", np.zeros(N - 1), "thin")], tmp_path / "b.png",
+                           threshold=0.3, threshold_label="x")
+    with pytest.raises(ValueError, match="curves must not be empty"):
+        plots.object_angle(t, [], tmp_path / "c.png", threshold=0.3, threshold_label="x")
+    assert plt.get_fignums() == []

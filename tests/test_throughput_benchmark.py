@@ -65,8 +65,8 @@ def test_the_profile_prefixes_add_up_to_the_physics_step(phantom_task):
 
 
 def test_the_gravity_compensated_kuka_stays_off_its_limits():
-    """The benchmark variant that measures the KUKA without active constraint rows: in MuJoCo's C engine
-    the first iteration's roll-outs of the product task touch a joint limit, the variant's never do."""
+    """In MuJoCo's C engine the first iteration's roll-outs of the product task (gravity fed forward)
+    never touch a joint limit; those of the variant without the feed-forward do."""
     from pi2jax.model_source import open_model
 
     def constraint_rows(task):
@@ -84,11 +84,13 @@ def test_the_gravity_compensated_kuka_stays_off_its_limits():
                 rows += d.nefc
         return rows
 
-    task = throughput.task_with_rollouts("kuka_viapoint_gravcomp", 2)
-    assert task.spec.name == "kuka_viapoint_gravcomp"
+    task = throughput.task_with_rollouts("kuka_viapoint", 2)
     assert np.all(np.asarray(task.model.body_gravcomp)[1:] == 1)
     assert constraint_rows(task) == 0
-    assert constraint_rows(throughput.task_with_rollouts("kuka_viapoint", 2)) > 0
+    no_ff = throughput.task_with_rollouts("kuka_viapoint_no_feedforward", 2)
+    assert no_ff.spec.name == "kuka_viapoint_no_feedforward"
+    assert np.all(np.asarray(no_ff.model.body_gravcomp) == 0)
+    assert constraint_rows(no_ff) > 0
 
 
 def test_the_native_overhead_timers_see_the_engines_calls_and_are_removed():

@@ -20,6 +20,7 @@ from pi2jax.tasks import build, mjcf
 JOINTS = ("SFE", "SAA", "HR", "EB", "WR", "WFE", "WAA")
 PSI_MAX = 0.3  # rad
 K_MIN = 5.0  # Nm/rad
+DOOR_MOVES = 0.005  # rad: the door counts as moving (pushed past its static friction) from here
 
 # Choices where the paper is silent (REPRODUCTION.md):
 K_MAX = 300.0  # one K_P on all joints stays stable up to ~367 Nm/rad on this model (robots/cbi_door.xml)
@@ -34,10 +35,29 @@ def cost(record, plan, c, dt):
 
 
 def summary(evaluation, hyper, dt) -> dict:
+    """The door's final angle [rad] and whether it reached psi_max, i.e. its cost is 0 (success,
+    1/0); when the door starts to move (DOOR_MOVES rad) [s] and when it reaches psi_max [s]; the
+    elbow (EB) gain's peak time [s]; the shoulder (SFE) gain's mean while the door opens (motion
+    onset to psi_max, or the end) over its mean before the door moves; the mean gain [Nm/rad]."""
     c = hyper.cost
     psi = np.asarray(evaluation.record.qpos)[:, int(c["door_qpos"])]
-    return {"door_angle_final": float(psi[-1]), "door_open": float(psi[-1] >= float(c["psi_max"]) - 1e-3),
-            "kp_mean": float(np.mean(np.asarray(evaluation.plan.kp)))}
+    kp = np.asarray(evaluation.plan.kp)
+    psi_max = float(c["psi_max"])
+    opened = float(float(c["w_door"]) * max(psi_max - float(psi[-1]), 0.0) <= 1e-6)  # cost_door 0
+    moving = np.flatnonzero(psi - psi[0] > DOOR_MOVES)
+    reached = np.flatnonzero(psi >= psi_max)
+    out = {"door_angle_final": float(psi[-1]), "door_open": opened, "success": opened,
+           "door_moves_at_s": float(moving[0] * dt) if moving.size else float("nan"),
+           "door_reaches_psi_max_at_s": float(reached[0] * dt) if reached.size else float("nan"),
+           "kp_peak_time_EB_s": float(np.argmax(kp[:, JOINTS.index("EB")]) * dt),
+           "kp_mean": float(np.mean(kp))}
+    sfe = kp[:, JOINTS.index("SFE")]
+    if moving.size and moving[0] > 0:
+        end = reached[0] if reached.size and reached[0] > moving[0] else len(psi)
+        out["kp_SFE_opening_over_before"] = float(np.mean(sfe[moving[0]:end]) / np.mean(sfe[:moving[0]]))
+    else:
+        out["kp_SFE_opening_over_before"] = float("nan")
+    return out
 
 
 def make_task(n_rollouts: int = 5, n_elite: int = 5, n_basis: int = 10, n_basis_gain: int = 10,
@@ -58,5 +78,5 @@ def make_task(n_rollouts: int = 5, n_elite: int = 5, n_basis: int = 10, n_basis_
         n_basis=n_basis, n_basis_gain=n_basis_gain, noise_per_step=noise_per_step,
         start_qpos=mjcf.keyframe_qpos(xml, "start"),
     )
-    return task.replace(spec=task.spec.replace(snapshots=(0, 6), figures=("trajectories",)))
+    return task.replace(spec=task.spec.replace(snapshots=(0, 6), figures=("trajectories", "gain_schedules", "object_angle")))
 

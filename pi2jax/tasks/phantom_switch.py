@@ -27,26 +27,35 @@ SIGMA2_GAIN, GAMMA = 1.0, 0.98  # the paper: 1e-4 gamma^n, gamma = 0.98; scaled 
 
 
 def cost(record, plan, c, dt):
-    """Gain cost per step (N,) and the boolean terminal cost of the switch."""
+    """Gain cost per step (N,) and the boolean terminal cost of the switch: 0 when the lever ends
+    ``margin`` past its threshold angle, else w_switch."""
     lever = record.qpos[:, c["switch_qpos"]]
-    flipped = lever[-1] > c["threshold"]
+    flipped = lever[-1] > c["threshold"] + c["margin"]
     terminal = {"switch": jnp.where(flipped, 0.0, c["w_switch"]).astype(lever.dtype)}
     return {"gain": c["w_gain"] * jnp.sum(plan.kp, axis=1)}, terminal
 
 
 def summary(evaluation, hyper, dt) -> dict:
+    """Whether the lever ends past its threshold (success, 1/0), its final angle and its margin over
+    the threshold [rad], when it starts to move (0.02 rad from rest) [s], the EB gain's peak time [s]
+    and the mean gain [Nm/rad]."""
     c = hyper.cost
     lever = np.asarray(evaluation.record.qpos)[:, int(c["switch_qpos"])]
     kp = np.asarray(evaluation.plan.kp)
     moving = np.flatnonzero(np.abs(lever - lever[0]) > 0.02)
-    return {"switch_flipped": float(lever[-1] > float(c["threshold"])), "switch_angle_final": float(lever[-1]),
+    flipped = float(lever[-1] > float(c["threshold"]))
+    return {"switch_flipped": flipped, "success": flipped, "switch_angle_final": float(lever[-1]),
+            "switch_margin_rad": float(lever[-1] - float(c["threshold"])),
             "lever_moves_at_s": float(moving[0] * dt) if moving.size else float("nan"),
             "kp_peak_time_EB_s": float(np.argmax(kp[:, 2]) * dt), "kp_mean": float(np.mean(kp))}
 
 
 def make_task(n_rollouts: int = 4, n_elite: int = 4, n_basis: int = 20, n_basis_gain: int = 20,
               noise_per_step: bool = False, sigma2_traj: float = SIGMA2_TRAJ,
-              sigma2_gain: float = SIGMA2_GAIN, gamma: float = GAMMA, xml=None) -> Task:
+              sigma2_gain: float = SIGMA2_GAIN, gamma: float = GAMMA, margin: float = 0.0,
+              xml=None) -> Task:
+    """margin [rad]: the cost counts the switch as flipped only this far past its threshold (the
+    success measure of the summary does not change)."""
     dt = 0.002
     xml = str(xml or robot_path("phantom_switch.xml"))
     demo = filtered_demonstration(dt=dt)
@@ -56,9 +65,9 @@ def make_task(n_rollouts: int = 4, n_elite: int = 4, n_basis: int = 20, n_basis_
         cost_fn=cost, components=("gain", "switch"), summary_fn=summary,
         cost={"switch_qpos": np.int32(mjcf.joint_qpos_index(xml, "switch")),
               "threshold": float(mjcf.custom_numeric(xml, "switch_threshold")[0]),
-              "w_switch": 500.0, "w_gain": 1.0 / n},
+              "margin": margin, "w_switch": 500.0, "w_gain": 1.0 / n},
         initial_gains=K_MIN, k_min=K_MIN, k_max=K_MAX, sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain,
         gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite, n_basis=n_basis, n_basis_gain=n_basis_gain,
         noise_per_step=noise_per_step,
     )
-    return task.replace(spec=task.spec.replace(snapshots=(0, 4, 30), figures=("gain_schedules", "trajectories")))
+    return task.replace(spec=task.spec.replace(snapshots=(0, 4, 30), figures=("gain_schedules", "trajectories", "object_angle")))

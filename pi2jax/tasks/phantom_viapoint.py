@@ -27,6 +27,7 @@ VIA_TARGETS = (-0.2, 0.4, 1.5)  # rad, joint i at VIA_TIMES[i]
 K_MIN, K_MAX = 0.5, 30.0  # Nm/rad; K_max well below the ~80 Nm/rad where the 500 Hz PD loses stability
 # xi: critical damping of each joint at the start pose, from the model (tasks.mjcf.critical_xi)
 SIGMA2_TRAJ, SIGMA2_GAIN, GAMMA = 200.0, 4.0, 0.95
+SUCCESS_RAD = 0.01  # every via-point passed within 10 mrad (0.57 deg)
 
 
 def cost(record, plan, c, dt):
@@ -40,14 +41,27 @@ def cost(record, plan, c, dt):
 
 
 def summary(evaluation, hyper, dt) -> dict:
-    """Via-point errors [rad] and how far the gains stay above K_min after t = 1.6 s (relative)."""
+    """Via-point errors [rad]; how far the gains stay above K_min after t = 1.6 s (relative); the
+    time from which all gains stay at K_min [s]; each joint's peak-gain time [s]; success (1/0):
+    every via-point error below SUCCESS_RAD."""
     q = np.asarray(evaluation.record.q)
     c = hyper.cost
     out = {f"via_error_{JOINTS[int(j)]}": float(abs(q[int(s), int(j)] - float(v)))
            for s, j, v in zip(c["via_step"], c["via_joint"], c["via_target"])}
-    kp = np.asarray(evaluation.plan.kp)[round(1.6 / dt):]
+    kp_all = np.asarray(evaluation.plan.kp)
+    kp = kp_all[round(1.6 / dt):]
     out["kp_after_1.6s_over_kmin"] = float(np.max(kp / np.asarray(hyper.k_min)[None, :] - 1.0))
+    out["gains_at_kmin_from_s"] = float(_at_kmin_from(kp_all, np.asarray(hyper.k_min)) * dt)
+    for i, name in enumerate(JOINTS):
+        out[f"kp_peak_time_{name}"] = float(np.argmax(kp_all[:, i]) * dt)
+    out["success"] = float(max(out[f"via_error_{j}"] for j in JOINTS) < SUCCESS_RAD)
     return out
+
+
+def _at_kmin_from(kp, k_min, rel=0.01) -> int:
+    """The first step from which every gain stays within ``rel`` of its K_min to the end."""
+    above = np.flatnonzero(np.any(kp > k_min[None, :] * (1 + rel), axis=1))
+    return int(above[-1] + 1) if above.size else 0
 
 
 def make_task(n_rollouts: int = 4, n_elite: int = 0, n_basis: int = 10, n_basis_gain: int = 10,

@@ -1,0 +1,100 @@
+"""The reproduction's bookkeeping: claims, verdicts, the tables in REPRODUCTION.md, and the committed
+docs/ against what the code computes today."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import claims, reproduction
+from pi2jax.tasks import TASKS
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_verdicts_count_seeds_and_say_what_was_not_measured():
+    holds = lambda v: v < 1  # noqa: E731
+    assert claims.verdict([0.5] * 10, holds) == (10, 10, "reproduced")
+    assert claims.verdict([0.5] * 5 + [2.0] * 5, holds) == (5, 10, "partly")
+    assert claims.verdict([0.5] * 4 + [2.0] * 6, holds) == (4, 10, "not reproduced")
+    assert claims.verdict([None] * 10, holds) == (0, 0, "not tested")
+    assert claims.verdict([0.5] * 9 + [float("nan")], holds)[2] == "partly"  # a NaN seed fails
+    assert claims.verdict([float("inf")] * 10, holds) == (0, 10, "not reproduced")  # "never"
+
+
+def test_longest_failure_run_after_the_first_success():
+    f = claims._longest_failure_after_success
+    assert f([0, 0, 1, 1, 0, 1, 0, 0, 1]) == 2
+    assert f([0, 1, 1, 1]) == 0
+    assert f([0, 0, 0]) == float("inf")
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_every_claim_reads_the_committed_run(task):
+    """Each claim's value comes out of docs/<task>'s history and summary (the keys exist)."""
+    d = ROOT / "docs" / task
+    h, s = reproduction._history(d), json.loads((d / "summary.json").read_text())
+    for claim in claims.CLAIMS[task]:
+        value = claim.value(h, s, {})
+        assert value is None or np.isfinite(value) or value == float("inf"), claim.quantity
+
+
+def test_a_stored_result_is_judged_again_by_todays_criteria():
+    claim = claims.CLAIMS["phantom_switch"][0]
+    stored = {"task": "phantom_switch", "claims": [
+        {"quantity": claim.quantity, "values": [0.0] * 4 + [1.0] * 6, "verdict": "reproduced"}]}
+    row = reproduction.rejudge(stored)["claims"][0]
+    assert (row["seeds_meeting"], row["verdict"]) == (4, "not reproduced")
+    assert row["stats"] == (1.0, 0.0, 1.0)
+
+
+def test_tables_go_between_their_markers_only(tmp_path):
+    doc = tmp_path / "R.md"
+    doc.write_text("head\n<!-- reproduction:x:begin -->\nold\n<!-- reproduction:x:end -->\ntail\n")
+    assert reproduction.write_tables("x", "| new |", doc)
+    assert doc.read_text() == ("head\n<!-- reproduction:x:begin -->\n| new |\n"
+                               "<!-- reproduction:x:end -->\ntail\n")
+    assert not reproduction.write_tables("y", "| new |", doc)
+
+
+def test_reproduction_md_has_a_table_for_every_task():
+    text = (ROOT / "REPRODUCTION.md").read_text()
+    for task in TASKS:
+        assert f"<!-- reproduction:{task}:begin -->" in text
+        assert f"<!-- reproduction:{task}:end -->" in text
+
+
+def test_seed_0_of_the_phantom_matches_the_committed_docs(tmp_path):
+    """docs/phantom_viapoint/summary.json is what `python -m pi2jax.train --task phantom_viapoint`
+    gives today: the documents cannot drift from the code unnoticed."""
+    from pi2jax import train
+
+    assert train.main(["--task", "phantom_viapoint", "--out", str(tmp_path), "--no-plots"]) == 0
+    new = json.loads((tmp_path / "summary.json").read_text())
+    old = json.loads((ROOT / "docs" / "phantom_viapoint" / "summary.json").read_text())
+    assert set(new) == set(old)
+    for key in new:
+        if key.endswith("_s") and key != "gains_at_kmin_from_s":
+            continue  # wall times
+        np.testing.assert_allclose(new[key], old[key], rtol=1e-3, atol=1e-5, err_msg=key)
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_the_committed_seed_0_policy_succeeds_in_mujoco_c_as_in_mjx(task):
+    """docs/<task>/policy.npz replayed in MuJoCo C (python -m pi2jax.replay) gives the success and
+    the cost of its MJX evaluation in docs/<task>/summary.json."""
+    import jax.numpy as jnp
+
+    from pi2jax import replay
+    from pi2jax.rollout import Plan
+
+    d = ROOT / "docs" / task
+    _, t, arrays = replay.load_checked(d / "policy.npz")
+    cost, _, summary = replay.score(t, replay.simulate(t, *arrays),
+                                    Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
+    mjx = json.loads((d / "summary.json").read_text())
+    assert summary["success"] == mjx["success"] == 1.0
+    np.testing.assert_allclose(cost, mjx["cost_final"], rtol=1e-3)

@@ -1,0 +1,209 @@
+"""python -m pi2jax.robustness: a policy re-run in MuJoCo C under timing, gain and sensor errors."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pi2jax import replay
+from pi2jax import robustness as rb
+
+
+def run(*args):
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.run([sys.executable, "-m", "pi2jax.robustness", *args], capture_output=True,
+                          text=True, env=env, timeout=600)
+
+
+def _simulate_before(task, q_d, qd_d, kp, kd) -> dict:
+    """replay.simulate as it was before the noise options (no renderer): the reference."""
+    import mujoco
+
+    from pi2jax.model_source import open_model
+
+    w = task.spec.wiring
+    m = open_model(task.spec.model_file)
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = np.asarray(task.data.qpos, float), np.asarray(task.data.qvel, float)
+    mujoco.mj_forward(m, d)
+    qi, di, ai, si = list(w.qpos_idx), list(w.dof_idx), list(w.act_idx), list(w.site_ids)
+    lim = np.asarray(task.hyper.tau_limit, float)
+    n = q_d.shape[0]
+    rec = {"q": np.empty((n, len(qi))), "qdot": np.empty((n, len(qi))), "qpos": np.empty((n, m.nq)),
+           "qvel": np.empty((n, m.nv)), "sites": np.empty((n, len(si), 3)),
+           "torque": np.empty((n, len(qi)))}
+    for i in range(n):
+        q, qdot = d.qpos[qi], d.qvel[di]
+        ff = (d.qfrc_bias - d.qfrc_gravcomp)[di] if w.feedforward == "bias" else 0.0
+        tau = np.clip(-kp[i] * (q - q_d[i]) - kd[i] * (qdot - qd_d[i]) + ff, -lim, lim)
+        rec["q"][i], rec["qdot"][i], rec["qpos"][i], rec["qvel"][i] = q, qdot, d.qpos, d.qvel
+        rec["torque"][i] = tau
+        d.ctrl[ai] = tau
+        for _ in range(w.n_substeps):
+            mujoco.mj_step(m, d)
+        rec["sites"][i] = d.site_xpos[si]
+    return rec
+
+
+@pytest.fixture(scope="module")
+def initial_arrays(phantom_task):
+    """(q_d, qd_d, kp, kd), (N, D) float64 each: the Phantom's initial policy."""
+    from pi2jax import iteration as it
+
+    return tuple(np.asarray(x, float) for x in it.plan(phantom_task, phantom_task.theta0))
+
+
+@pytest.fixture(scope="module")
+def trained_policy(tmp_path_factory):
+    """A policy.npz from a 2-update phantom_viapoint run."""
+    from pi2jax import train
+
+    out = tmp_path_factory.mktemp("run") / "phantom"
+    code = train.main(["--task", "phantom_viapoint", "--updates", "2", "--rollouts", "2",
+                       "--elites", "1", "--out", str(out), "--no-plots"])
+    assert code == 0
+    return out / "policy.npz"
+
+
+def _assert_same(a: dict, b: dict):
+    assert set(a) == set(b)
+    for k in a:
+        assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k]), k
+
+
+def test_simulate_defaults_are_bit_identical_to_before(phantom_task, initial_arrays):
+    before = _simulate_before(phantom_task, *initial_arrays)
+    _assert_same(replay.simulate(phantom_task, *initial_arrays), before)
+    zero = replay.simulate(phantom_task, *initial_arrays, q_noise=0.0, qdot_noise=np.zeros(3),
+                           rng=np.random.default_rng(5))
+    _assert_same(zero, before)
+
+
+def test_sensor_noise_is_reproducible_and_reaches_the_torque_only(phantom_task, initial_arrays):
+    def noisy(seed, **std):
+        rng = np.random.default_rng(seed)
+        return replay.simulate(phantom_task, *initial_arrays, rng=rng, **std)
+
+    clean = replay.simulate(phantom_task, *initial_arrays)
+    a, b, c = noisy(1, q_noise=0.001), noisy(1, q_noise=0.001), noisy(2, q_noise=0.001)
+    _assert_same(a, b)
+    assert not np.array_equal(a["torque"], c["torque"])
+    assert not np.array_equal(a["torque"][0], clean["torque"][0])  # the first torque differs
+    np.testing.assert_array_equal(a["q"][0], clean["q"][0])  # the recorded state is the true one
+    # the record is the true state, its torque the PD law on a reading off by N(0, 0.05^2) rad/s
+    d = noisy(3, qdot_noise=0.05)
+    q_d, qd_d, kp, kd = initial_arrays
+    pd = -kp * (d["q"] - q_d) - kd * (d["qdot"] - qd_d)
+    lim = np.asarray(phantom_task.hyper.tau_limit)
+    free = np.abs(d["torque"]) < 0.999 * lim  # not clipped
+    reading_error = (pd - d["torque"])[free] / kd[free]
+    assert free.mean() > 0.5 and np.isclose(np.std(reading_error), 0.05, rtol=0.1)
+    assert abs(np.mean(reading_error)) < 0.01
+    with pytest.raises(ValueError, match="q_noise must be finite and >= 0"):
+        replay.simulate(phantom_task, *initial_arrays, q_noise=-1.0)
+
+
+def test_shift_delays_and_advances_with_edge_padding():
+    rng = np.random.default_rng(0)
+    arrays = tuple(rng.normal(size=(7, 2)) for _ in range(4))
+    for a, b in zip(rb.shift(arrays, 0), arrays):
+        np.testing.assert_array_equal(a, b)
+    k = 3
+    late = rb.shift(arrays, k)
+    for i, (a, b) in enumerate(zip(late, arrays)):
+        assert a.shape == (7, 2)
+        np.testing.assert_array_equal(a[k:], b[:-k])
+        head = np.zeros((k, 2)) if i == 1 else np.repeat(b[:1], k, axis=0)  # qd_d = 0: at rest
+        np.testing.assert_array_equal(a[:k], head)
+    early = rb.shift(arrays, -2)
+    for a, b in zip(early, arrays):
+        np.testing.assert_array_equal(a[:-2], b[2:])
+        np.testing.assert_array_equal(a[-2:], np.repeat(b[-1:], 2, axis=0))
+    assert rb.shift_steps(-0.020, 0.002) == -10 and rb.shift_steps(0.010, 0.002) == 5
+    with pytest.raises(ValueError, match="whole number"):
+        rb.shift_steps(0.003, 0.002)
+
+
+def test_scale_gains_keeps_the_damping_ratio():
+    kp = np.linspace(1.0, 30.0, 12).reshape(4, 3)
+    kd = 0.7 * np.sqrt(kp)
+    for factor in (0.9, 1.1):
+        kp2, kd2 = rb.scale_gains(kp, kd, factor)
+        np.testing.assert_allclose(kp2, factor * kp)
+        np.testing.assert_allclose(kd2 / np.sqrt(kp2), kd / np.sqrt(kp))
+    kp2, kd2 = rb.scale_gains(kp, kd, 0.9, joint=2)
+    np.testing.assert_array_equal(kp2[:, :2], kp[:, :2])
+    np.testing.assert_allclose(kp2[:, 2], 0.9 * kp[:, 2])
+    np.testing.assert_allclose(kd2 / np.sqrt(kp2), kd / np.sqrt(kp))
+    with pytest.raises(ValueError, match="gain factor"):
+        rb.scale_gains(kp, kd, 0.0)
+
+
+def test_default_set_and_evaluate_rows(phantom_task, initial_arrays):
+    import jax.numpy as jnp
+
+    from pi2jax.rollout import Plan
+
+    ps = rb.default_perturbations(phantom_task.spec.joint_names, trials=2)
+    names = [p.name for p in ps]
+    assert names[:4] == ["shift -20 ms", "shift -10 ms", "shift +10 ms", "shift +20 ms"]
+    assert {"gains -10%", "gains +10%", "gain EB -10%"} <= set(names)
+    assert sum(p.noisy for p in ps) == 2 and all(p.trials == 2 for p in ps if p.noisy)
+    chosen = [ps[0], next(p for p in ps if p.noisy), next(p for p in ps if p.gain_joint == "EB")]
+    rows = rb.evaluate(phantom_task, initial_arrays, chosen, seed=0)
+    assert [r["name"] for r in rows] == ["nominal"] + [p.name for p in chosen]
+    assert [r["trials"] for r in rows] == [1, 1, 2, 1]
+    for r in rows:
+        assert r["successes"] in range(r["trials"] + 1)
+        assert r["median_cost"] == np.median(r["costs"]) and np.isfinite(r["median_cost"])
+    plan = Plan(*(jnp.asarray(a, jnp.float32) for a in initial_arrays))
+    clean = replay.simulate(phantom_task, *initial_arrays)
+    nominal_cost = replay.score(phantom_task, clean, plan)[0]
+    assert np.isclose(rows[0]["median_cost"], nominal_cost, rtol=1e-6)
+    assert len(set(rows[2]["costs"])) == 2  # two noise seeds, two different runs
+    again = rb.evaluate(phantom_task, initial_arrays, chosen[1:2], seed=0)
+    assert again[1]["costs"] == rows[2]["costs"]  # a fixed seed is reproducible
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path):
+    for args, message in [
+        (["--policy", str(tmp_path / "missing.npz")], "cannot read --policy"),
+        (["--policy", str(tmp_path / "missing.npz"), "--trials", "0"], "--trials: must be >= 1"),
+    ]:
+        r = run(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        assert r.stderr.startswith("python -m pi2jax.robustness: error: ") and message in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+def test_not_a_policy_is_one_line(tmp_path, capsys):
+    fake = tmp_path / "fake.npz"
+    np.savez(fake, q_d=np.zeros((3, 3)))
+    assert rb.main(["--policy", str(fake)]) == 2
+    err = capsys.readouterr().err
+    assert "is not a pi2jax policy" in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_end_to_end_on_a_trained_policy(trained_policy, tmp_path, capsys):
+    assert rb.main(["--policy", str(trained_policy), "--trials", "2"]) == 0
+    out = capsys.readouterr().out
+    result = json.loads((trained_policy.parent / "robustness.json").read_text())
+    assert result["task"] == "phantom_viapoint" and result["policy"] == str(trained_policy)
+    assert {"mujoco", "numpy", "python"} <= set(result["versions"])
+    rows = result["rows"]
+    assert rows[0]["name"] == "nominal" and rows[0]["params"]["shift_s"] == 0.0
+    assert len(rows) == 1 + 4 + 2 + 2 + 3
+    assert all(r["trials"] == (2 if r["params"]["q_noise"] > 0 else 1) for r in rows)
+    lines = out.strip().splitlines()
+    assert any(line.startswith("nominal") and f"{rows[0]['successes']}/1" in line for line in lines)
+    assert lines[-1] == f"wrote {trained_policy.parent / 'robustness.json'}"
+    # the nominal row is what replay reports
+    replay.main(["--policy", str(trained_policy)])
+    replayed = capsys.readouterr().out
+    assert f"cost {rows[0]['median_cost']:.6g}" in replayed
+    custom = tmp_path / "r.json"
+    assert rb.main(["--policy", str(trained_policy), "--trials", "1", "--out", str(custom)]) == 0
+    assert json.loads(custom.read_text())["trials"] == 1

@@ -1,0 +1,139 @@
+"""The CLI's figures from synthetic histories and snapshots (no training): which PNGs a switch-,
+door- or via-point-like task gets, their markers, and snapshots with and without "qpos"."""
+
+from types import SimpleNamespace
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from pi2jax import checkpoint, plots, train
+
+N, DT = 200, 0.01
+HINGE = 3
+
+
+def _model(ranges):
+    """A stand-in for the mjx.Model fields the figures read: hinge joints at qpos 0..J-1."""
+    ranges = np.asarray(ranges, float)
+    j = len(ranges)
+    return SimpleNamespace(jnt_qposadr=np.arange(j), jnt_type=np.full(j, HINGE),
+                           jnt_limited=np.ones(j, bool), jnt_range=ranges)
+
+
+def _task(names, cost, components, figures, ranges):
+    spec = SimpleNamespace(name="fake", dmp=SimpleNamespace(n_steps=N, dt=DT),
+                           components=components, joint_names=tuple(names), figures=figures,
+                           wiring=SimpleNamespace(qpos_idx=tuple(range(len(names)))))
+    return SimpleNamespace(spec=spec, hyper=SimpleNamespace(cost=cost), model=_model(ranges))
+
+
+def _snapshot(d, nq, obj_qpos, onset, gain):
+    """A snapshot dict as train._snapshot keeps it; the object (qpos obj_qpos) opens from step
+    onset on (None: it never moves)."""
+    t = np.arange(N) * DT
+    q = np.outer(np.sin(t), np.linspace(0.2, 1.0, d))
+    qpos = np.zeros((N, nq))
+    qpos[:, :d] = q
+    if onset is not None:
+        qpos[onset:, obj_qpos] = np.minimum(0.01 * np.arange(N - onset), 0.6)
+    return {"q": q, "q_d": q + 0.01, "kp": np.full((N, d), gain), "sites": np.zeros((N, 1, 3)),
+            "qpos": qpos}
+
+
+def _rows(name, values):
+    return [{"update": u, "rollouts": 4 * u, "cost": v + 1.0, "cost_gain": 1.0, f"cost_{name}": v}
+            for u, v in enumerate(values)]
+
+
+@pytest.fixture
+def switch_task():
+    cost = {"switch_qpos": np.int32(3), "threshold": 0.35, "w_switch": 500.0}
+    return _task(["SR", "SFE", "EB"], cost, ("gain", "switch"),
+                 ("gain_schedules", "trajectories", "object_angle"),
+                 [(-1.0, 1.0), (-0.5, 1.2), (0.61, 2.7), (0.0, 0.7)])
+
+
+@pytest.fixture
+def door_task():
+    cost = {"door_qpos": np.int32(7), "psi_max": 0.3}
+    names = ("SFE", "SAA", "HR", "EB", "WR", "WFE", "WAA")
+    return _task(names, cost, ("gain", "door"), ("trajectories", "gain_schedules", "object_angle"),
+                 [(-0.8, 3.0)] * 7 + [(0.0, 0.6)])
+
+
+def test_switch_figures(tmp_path, switch_task):
+    snaps = {0: _snapshot(3, 4, 3, None, 0.2), 4: _snapshot(3, 4, 3, 120, 1.0),
+             6: _snapshot(3, 4, 3, 100, 2.0)}
+    train._write_figures(tmp_path, switch_task, _rows("switch", [500.0, 500.0, 0.0]), snaps)
+    for png in ("learning_curve", "trajectories", "gain_schedules", "object_angle"):
+        assert (tmp_path / f"{png}.png").read_bytes()[:4] == b"\x89PNG"
+    assert plt.get_fignums() == []
+
+
+def test_door_figures_are_readable(tmp_path, door_task):
+    snaps = {0: _snapshot(7, 8, 7, None, 10.0), 6: _snapshot(7, 8, 7, 50, 30.0)}
+    train._write_figures(tmp_path, door_task, _rows("door", [3000.0, 400.0, 0.0]), snaps)
+    for png in ("trajectories", "gain_schedules", "object_angle", "learning_curve"):
+        assert plt.imread(tmp_path / f"{png}.png").shape[1] <= plots.MAX_WIDTH_IN * plots.DPI
+
+
+def test_marks_limits_and_success_of_a_door(door_task):
+    snaps = {0: _snapshot(7, 8, 7, None, 10.0), 30: _snapshot(7, 8, 7, 80, 20.0),
+             100: _snapshot(7, 8, 7, 50, 30.0)}
+    styles = train._snapshot_styles(sorted(snaps))
+    assert styles == {0: "thin", 30: "dashed", 100: "thick"}
+    obj = train._object(door_task.hyper.cost)
+    assert obj.name == "door" and obj.threshold == pytest.approx(0.3)
+    angles = train._object_angles(obj, snaps)
+    marks = train._onset_marks(obj, angles, styles, DT)
+    # opening 0.01 rad per step: past 0.005 rad one step after the onset
+    assert marks == [("door moves (update 30)", pytest.approx(0.81), "dashed"),
+                     ("door moves (update 100)", pytest.approx(0.51), "thick")]
+    assert train._joint_limits(door_task) == [(-0.8, 3.0)] * 7
+    history = {"cost_door": np.zeros(2)}
+    assert train._success_column(door_task.spec, history) == "cost_door"
+    assert train._success_column(door_task.spec, {}) is None
+
+
+def test_lever_moves_either_way_and_via_point_marks(switch_task):
+    obj = train._object(switch_task.hyper.cost)
+    lever = np.zeros(N)
+    lever[40:] = -0.05  # the lever is pushed back: it moved
+    assert obj.name == "lever" and train._onset(obj, lever) == 40
+    assert train._onset(obj, np.full(N, 0.01)) is None
+    assert train._object({"via_step": 3}) is None
+    assert train._via_marks({"via_step": np.int32(250)}, 0.002) == [("via-point", 0.5, None)]
+    per_joint = {"via_step": np.array([10, 20]), "via_joint": np.array([0, 1]),
+                 "via_target": np.array([0.1, 0.2])}
+    assert train._via_marks(per_joint, DT) == []
+    assert train._via_points(per_joint, DT) == [(0, 0.1, 0.1), (1, 0.2, 0.2)]
+
+
+def test_snapshots_without_qpos_skip_the_object_angle(tmp_path, switch_task):
+    old = {u: {k: v for k, v in _snapshot(3, 4, 3, 100, 1.0).items() if k != "qpos"}
+           for u in (0, 6)}
+    train._write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0]), old)
+    assert (tmp_path / "trajectories.png").exists() and not (tmp_path / "object_angle.png").exists()
+    mixed = {**old, 8: _snapshot(3, 4, 3, 100, 1.0)}
+    train._write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0, 0.0]), mixed)
+    assert (tmp_path / "object_angle.png").exists()
+
+
+@pytest.mark.parametrize("with_qpos", [True, False])
+def test_checkpoint_keeps_the_fields_it_was_given(tmp_path, with_qpos):
+    snap = _snapshot(3, 4, 3, 100, 1.0)
+    if not with_qpos:
+        del snap["qpos"]
+    state = SimpleNamespace(theta={"traj": np.zeros((3, 2))}, elite_samples={"traj": np.zeros(1)},
+                            update=np.int32(0), elite_state_costs=np.zeros(1),
+                            elite_terminal_costs=np.zeros(1), elite_valid=np.zeros(1, bool))
+    one, per_learner = ({0: snap, 10: snap}, lambda s: s), ([{0: snap}, {1: snap}], lambda s: s[1])
+    for snapshots, pick in (one, per_learner):
+        checkpoint.save(tmp_path, config={}, state=state, key=np.zeros(2, np.uint32), next_call=1,
+                        n_failed=0, rows=[], snapshots=snapshots)
+        loaded = pick(checkpoint.load(tmp_path)["snapshots"])
+        (u,) = [u for u in loaded if u in (1, 10)]
+        assert set(loaded[u]) == set(snap)
+        for k, v in snap.items():
+            np.testing.assert_array_equal(loaded[u][k], v)
