@@ -21,9 +21,12 @@ def plan(n=N, d=3, kp=1.0):
     return Plan(z, z, jnp.full((n, d), kp), z)
 
 
-@pytest.mark.parametrize("final, cost", [(0.2, 500.0), (0.34, 500.0), (0.36, 0.0), (0.7, 0.0)])
-def test_switch_reads_flipped_only_past_its_threshold(final, cost):
-    c = {"switch_qpos": jnp.int32(3), "threshold": jnp.float32(0.35), "w_switch": jnp.float32(500.0), "w_gain": jnp.float32(1 / N)}
+@pytest.mark.parametrize("final, margin, cost", [(0.2, 0.0, 500.0), (0.34, 0.0, 500.0), (0.36, 0.0, 0.0),
+                                                 (0.7, 0.0, 0.0), (0.4, 0.1, 500.0), (0.46, 0.1, 0.0)])
+def test_switch_reads_flipped_only_past_its_threshold(final, margin, cost):
+    """Flipped (cost 0) only when the lever ends past threshold + margin."""
+    c = {"switch_qpos": jnp.int32(3), "threshold": jnp.float32(0.35), "margin": jnp.float32(margin),
+         "w_switch": jnp.float32(500.0), "w_gain": jnp.float32(1 / N)}
     lever = jnp.linspace(0.0, final, N)
     qpos = jnp.zeros((N, 4)).at[:, 3].set(lever)
     step, terminal = phantom_switch.cost(record(nq=4, qpos=qpos), plan(kp=2.0), c, DT)
