@@ -46,8 +46,9 @@ def verdict(values, holds) -> tuple[int, int, str]:
 
 
 def _first(mask) -> float:
+    """The first update where ``mask`` holds (inf: never)."""
     idx = np.flatnonzero(mask)
-    return float(idx[0]) if idx.size else float("nan")
+    return float(idx[0]) if idx.size else float("inf")
 
 
 def _longest_failure_after_success(success) -> float:
@@ -68,6 +69,34 @@ def _early_peak(cost_gain, last=10) -> float:
     return float(np.max(cost_gain[1:last + 1]) / cost_gain[0])
 
 
+def local_peak_times(kp, dt) -> list[np.ndarray]:
+    """Per joint, the times [s] of the local maxima of its gain schedule kp: (N, D) (a plateau
+    counts once, at its start)."""
+    kp = np.asarray(kp, float)
+    rising = np.diff(kp, axis=0) > 0  # (N - 1, D)
+    falling = np.diff(kp, axis=0) < 0
+    out = []
+    for j in range(kp.shape[1]):
+        peaks, up = [], False
+        for i in range(kp.shape[0] - 1):
+            if rising[i, j]:
+                up, start = True, i + 1
+            elif falling[i, j] and up:
+                peaks.append(start * dt)
+                up = False
+        out.append(np.asarray(peaks))
+    return out
+
+
+def joints_peaking_in(c, key, windows) -> float | None:
+    """How many joints have a local gain peak in their window (lo, hi) [s]; c[key]: the per-joint
+    peak times from :func:`local_peak_times` (None when not measured)."""
+    if key not in c:
+        return None
+    return float(sum(np.any((np.asarray(t) >= lo) & (np.asarray(t) <= hi))
+                     for t, (lo, hi) in zip(c[key], windows)))
+
+
 def _gain_rank(s, prefix, joint) -> float:
     values = [s[f"{prefix}_{j}"] for j in KUKA_JOINTS]
     return float(1 + sorted(values, reverse=True).index(s[f"{prefix}_{joint}"]))
@@ -80,7 +109,7 @@ def _ratio_to_runner_up(s, prefix, joint) -> float:
 
 PHANTOM_VIAPOINT = (
     Claim("5.1.3", "passes the joint-space via-points with small error after less than 20 updates",
-          "sum of the 3 via-point errors at update 20 [rad]", "< 0.03 (10 mrad each)",
+          "sum of the 3 via-point errors at update 20 [rad]", "< 0.03 (3 x 10 mrad)",
           lambda h, s, c: h["cost_via"][20] / VIA_WEIGHT, lambda v: v < 0.03),
     Claim("5.1.3", "small remaining via-point error after 100 updates",
           "largest via-point error after 100 updates [rad]", "< 0.01",
@@ -88,9 +117,16 @@ PHANTOM_VIAPOINT = (
     Claim("5.1.3", "after t = 1.6 s, all gains drop to their pre-specified minimum values",
           "largest K_P after 1.6 s, above K_min [%]", "< 1 %",
           lambda h, s, c: 100 * s["kp_after_1.6s_over_kmin"], lambda v: v < 1.0),
+    Claim("5.1.3", "(from when)", "time from which every gain stays within 1 % of K_min [s]",
+          "<= 1.6 s", lambda h, s, c: s["gains_at_kmin_from_s"], lambda v: v <= 1.6),
     Claim("5.1.3", "the peaks of the gains correspond roughly to the times where the joint passes "
-          "through its intermediate point", "joints whose gain peaks within 0.2 s of their via-point "
-          "(of 3)", "3",
+          "through its intermediate point", "joints with a local gain peak within 0.2 s of their "
+          "via-point (of 3)", "3",
+          lambda h, s, c: joints_peaking_in(c, "kp_local_peaks_s",
+                                            [(t - 0.2, t + 0.2) for t in (0.4, 0.8, 1.2)]),
+          lambda v: v == 3),
+    Claim("5.1.3", "(the same, for each joint's largest gain)", "joints whose largest gain lies "
+          "within 0.2 s of their via-point (of 3)", "3",
           lambda h, s, c: float(sum(abs(s[f"kp_peak_time_{j}"] - t) <= 0.2
                                     for j, t in zip(PHANTOM_JOINTS, (0.4, 0.8, 1.2)))),
           lambda v: v == 3),
@@ -110,9 +146,13 @@ KUKA_VIAPOINT = (
     Claim("5.1.2", "(the via-point after 100 updates)", "via-point distance after 100 updates [cm]",
           "< 1 cm", lambda h, s, c: 100 * s["via_distance_m"], lambda v: v < 1.0),
     Claim("5.1.3", "after 100 updates the peaks of most gains occur just before the end-effector "
-          "passes through the intermediate goal", "joints whose gain peaks in the 0.25 s before "
-          "t = 0.5 s (of 6)", ">= 4", lambda h, s, c: s["joints_peaking_0.25s_before_via"],
+          "passes through the intermediate goal", "joints with a local gain peak in the 0.25 s "
+          "before t = 0.5 s (of 6)", ">= 4",
+          lambda h, s, c: joints_peaking_in(c, "kp_local_peaks_s", [(0.25, 0.5)] * 6),
           lambda v: v >= 4),
+    Claim("5.1.3", "(the same, for each joint's largest gain)", "joints whose largest gain lies in "
+          "the 0.25 s before t = 0.5 s (of 6)", ">= 4",
+          lambda h, s, c: s["joints_peaking_0.25s_before_via"], lambda v: v >= 4),
     Claim("5.1.3", "and in many cases decrease to the minimum gain directly afterwards",
           "joints within 10 % of K_min from t = 0.6 s (of 6)", ">= 3",
           lambda h, s, c: s["joints_at_kmin_0.1s_after_via"], lambda v: v >= 3),
@@ -123,6 +163,9 @@ KUKA_VIAPOINT = (
           lambda h, s, c: _ratio_to_runner_up(s, "kp_mean", "GA2"), lambda v: v >= 1.5),
     Claim("5.1.3", "especially at the intermediate goal", "rank of GA2 by gain at t = 0.5 s", "1",
           lambda h, s, c: _gain_rank(s, "kp_at_via", "GA2"), lambda v: v == 1),
+    Claim("5.1.3", "after 30 updates the basic shape of the gain schedule has been determined",
+          "(the summary keeps no schedule of update 30)", "-", lambda h, s, c: None,
+          lambda v: False),
     Claim("5.1.3", "two phases: first the via-point is learned, then PI² lowers the gains as much "
           "as the task permits", "gain cost at update 100 over update 30", "< 1",
           lambda h, s, c: h["cost_gain"][100] / h["cost_gain"][30], lambda v: v < 1.0),
@@ -149,14 +192,14 @@ PHANTOM_SWITCH = (
           lambda h, s, c: float(h["cost_switch"][0] == 0), lambda v: v == 0),
     Claim("5.2.1", "(learning makes the robot flip it)", "final evaluation flips it (1/0)", "1",
           lambda h, s, c: s["switch_flipped"], lambda v: v == 1),
-    Claim("5.2.1", "(how fast: the simulated robot's Fig. 9 flips it within some 10 updates)",
+    Claim("5.2.1", "(how fast: Fig. 10 shows the simulated robot's first phase after 4 updates)",
           "first update whose evaluation flips it", "<= 10",
           lambda h, s, c: _first(h["cost_switch"] == 0), lambda v: v <= 10),
     Claim("5.2.3", "first phase: the gains are increased to achieve the task (Fig. 10, dashed: "
           "much higher than initially)", "largest gain cost in updates 1-10 over the initial",
           ">= 1.5", lambda h, s, c: _early_peak(h["cost_gain"]), lambda v: v >= 1.5),
-    Claim("5.2.3", "second phase: the gains are lowered overall", "gain cost at update 100 over its "
-          "maximum", "< 0.9", lambda h, s, c: h["cost_gain"][-1] / h["cost_gain"].max(),
+    Claim("5.2.3", "second phase: the gains are lowered overall",
+          "gain cost at update 100 over its maximum", "< 0.9", lambda h, s, c: h["cost_gain"][-1] / h["cost_gain"].max(),
           lambda v: v < 0.9),
     Claim("5.2.3", "a peak in the elbow (EB) gain when the end-effector comes into contact with "
           "the switch", "EB gain peak minus the lever's motion onset [s]", "within +-0.05 s",
@@ -180,6 +223,9 @@ CBI_DOOR = (
     Claim("5.2.2", "(after learning the door is opened to psi_max = 0.3 rad)",
           "final evaluation reaches psi_max (1/0)", "1", lambda h, s, c: s["door_open"],
           lambda v: v == 1),
+    Claim("5.2.3", "first phase: the task is achieved in the first few updates",
+          "first update whose evaluation reaches psi_max", "<= 10",
+          lambda h, s, c: _first(h["cost_door"] <= 1e-6), lambda v: v <= 10),
     Claim("5.2.3", "the cost due to the gains increases dramatically in the first few updates "
           "(Fig. 11, log scale)", "largest gain cost in updates 1-10 over the initial", ">= 2",
           lambda h, s, c: _early_peak(h["cost_gain"]), lambda v: v >= 2.0),
@@ -189,6 +235,9 @@ CBI_DOOR = (
     Claim("5.2.3", "during door opening the gains of the shoulder (SFE) increase",
           "SFE mean gain while the door opens over before it moves", "> 1",
           lambda h, s, c: s["kp_SFE_opening_over_before"], lambda v: v > 1),
+    Claim("5.2.3", "second phase: the gains are lowered overall",
+          "gain cost at update 100 over its maximum", "< 0.9", lambda h, s, c: h["cost_gain"][-1] / h["cost_gain"].max(),
+          lambda v: v < 0.9),
     Claim("5.2.3", "after 100 updates the sum of the gains is 25 % lower than at initialization",
           "gain cost at update 100 over the initial", "<= 0.75",
           lambda h, s, c: h["cost_gain"][-1] / h["cost_gain"][0], lambda v: v <= 0.75),

@@ -5,9 +5,9 @@
 
 Per task: seed 0 is one ``python -m pi2jax.train --task T --seed 0`` run with its figures; seeds
 1..S-1 are one ``--seed 1 --seeds S-1 --no-plots`` run (the learners vmapped in one compiled
-function). Every seed's policy is then replayed in MuJoCo's C engine (``pi2jax.replay.simulate``), the
-KUKA's with its final gains held for 0.5 s after the motion. Each claim of ``benchmarks.claims`` gets
-its value per seed, the median and range, and a verdict. Writes
+function). Every seed's policy is then replayed in MuJoCo's C engine (``pi2jax.replay.simulate``),
+the KUKA's with its final reference and gains held for 10 s after the motion. Each claim of
+``benchmarks.claims`` gets its value per seed, the median and range, and a verdict. Writes
 ``benchmarks/results/reproduction-<task>.json``, puts the tables into REPRODUCTION.md between its
 ``<!-- reproduction:KEY:begin/end -->`` markers (unless ``--no-write``), and copies seed 0's figures,
 history, summary and policy to ``docs/<task>/`` (product tasks at their defaults, unless ``--no-docs``).
@@ -32,14 +32,14 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.claims import CLAIMS, verdict
+from benchmarks.claims import CLAIMS, local_peak_times, verdict
 from benchmarks.variants import VARIANTS
 from pi2jax.tasks import TASKS
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"
 DOC_FILES = ("history.csv", "summary.json", "policy.npz")
-HOLD_S = 10.0  # s: the KUKA's final pose and gains held after the motion, to see where the arm rests
+HOLD_S = 10.0  # s: the KUKA's last reference and gains held after the motion: where does it rest?
 GOAL_CM = 5.0  # cm: "at its goal" for the KUKA's end-effector
 ROBUSTNESS_TRIALS = 3  # sensor-noise seeds per noise level and policy
 
@@ -60,7 +60,8 @@ def _history(d: Path) -> dict:
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
-def train_seeds(name: str, seeds: int, out: Path, extra: tuple[str, ...], plots: bool) -> list[Path]:
+def train_seeds(name: str, seeds: int, out: Path, extra: tuple[str, ...],
+                plots: bool) -> list[Path]:
     """Train seeds 0..seeds-1 of task ``name`` (seed 0 with figures if ``plots``); the run
     directories, seed 0 first."""
     from pi2jax import train
@@ -84,6 +85,14 @@ def seed_dirs(out: Path, seeds: int) -> list[Path]:
     return [out / "seed_0"] + [out / "batch" / f"seed_{s}" for s in range(1, seeds)]
 
 
+def policy_numbers(task, policy_path: Path) -> dict:
+    """What the claims read from the policy file itself: each joint's local gain peaks [s]."""
+    from pi2jax import policy as policy_file
+
+    peaks = local_peak_times(policy_file.load(policy_path)["kp"], task.spec.dmp.dt)
+    return {"kp_local_peaks_s": [t.tolist() for t in peaks]}
+
+
 def replay_checks(task, policy_path: Path) -> dict:
     """The policy replayed in MuJoCo C: its task success (1/0); for the KUKA also, with the last
     pose and gains held for HOLD_S after the motion: how long after the motion the end-effector
@@ -99,7 +108,7 @@ def replay_checks(task, policy_path: Path) -> dict:
     arrays = [np.asarray(p[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
     rec = replay.simulate(task, *arrays)
     _, _, summary = replay.score(task, rec, Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
-    out = {"success": summary.get("success")}
+    out = {"success": summary.get("success"), **policy_numbers(task, policy_path)}
     c = task.hyper.cost
     if "goal_ee" in c:
         n, dt = arrays[0].shape[0], task.spec.dmp.dt
@@ -107,7 +116,8 @@ def replay_checks(task, policy_path: Path) -> dict:
                 for k, a in enumerate(arrays)]  # qd_d (k = 1) held at 0
         rec = replay.simulate(task, *held)
         q = rec["q"]
-        far = np.linalg.norm(rec["sites"][n - 1:, 0] - np.asarray(c["goal_ee"]), axis=1) > GOAL_CM / 100
+        distance = np.linalg.norm(rec["sites"][n - 1:, 0] - np.asarray(c["goal_ee"]), axis=1)
+        far = distance > GOAL_CM / 100
         out["settle_s"] = float("inf") if far[-1] else float(np.flatnonzero(far)[-1] + 1) * dt \
             if far.any() else 0.0
         out["hold_limit_margin_rad"] = float(
@@ -120,7 +130,7 @@ def _value(claim, h, s, c) -> float | None:
     an older version of the task)."""
     try:
         v = claim.value(h, s, c)
-    except KeyError:
+    except (KeyError, IndexError):  # an older summary, or a run of fewer than 100 updates
         return None
     return None if v is None else float(v)
 
@@ -155,14 +165,32 @@ def judge(claim, values: list) -> dict:
 def rejudge(result: dict) -> dict:
     """A stored result judged again by today's claims (matched by quantity), so that a changed
     criterion needs no new runs."""
-    claims = {c.quantity: c for c in CLAIMS[base_task(result["task"])]}
-    rows = [judge(claims[r["quantity"]], r["values"]) if r["quantity"] in claims else r
-            for r in result["claims"]]
+    stored = {r["quantity"]: r["values"] for r in result["claims"]}
+    n = result["seeds"]
+    rows = [judge(c, stored.get(c.quantity, [None] * n)) for c in CLAIMS[base_task(result["task"])]]
     return {**result, "claims": rows}
 
 
+def fill_missing(result: dict, name: str, dirs: list[Path]) -> dict:
+    """Claims added since ``result`` was measured, computed from the runs' history, summary and
+    policy when they are still in ``dirs`` (claims that need the C replay stay unmeasured)."""
+    stored = {r["quantity"] for r in result["claims"] if any(v is not None for v in r["values"])}
+    missing = [c for c in CLAIMS[base_task(name)] if c.quantity not in stored]
+    if not missing or not all((d / "summary.json").is_file() for d in dirs):
+        return result
+    from pi2jax.tasks import make_task
+
+    task = make_task(task_ref(name))
+    runs = [(_history(d), json.loads((d / "summary.json").read_text()),
+             policy_numbers(task, d / "policy.npz")) for d in dirs]
+    rows = {r["quantity"]: r for r in result["claims"]}
+    for claim in missing:
+        rows[claim.quantity] = judge(claim, [_value(claim, *run) for run in runs])
+    return rejudge({**result, "claims": list(rows.values())})
+
+
 def robustness_rows(task, policy_path: Path) -> list[dict]:
-    """``pi2jax.robustness.evaluate`` of one policy, ROBUSTNESS_TRIALS sensor-noise seeds a level."""
+    """``pi2jax.robustness.evaluate`` of one policy (ROBUSTNESS_TRIALS noise seeds a level)."""
     from pi2jax import policy as policy_file
     from pi2jax import robustness
 
@@ -176,7 +204,7 @@ def _pool(per_seed: list[list[dict]]) -> list[dict]:
     seeds whose policy succeeds in every trial of it."""
     out = []
     for rows in zip(*per_seed):
-        ok = [r["successes"] or 0 for r in rows]
+        ok = [r["successes"] or 0 for r in rows]  # None (no success measure) counts as 0
         out.append({"name": rows[0]["name"], "successes": sum(ok),
                     "trials": sum(r["trials"] for r in rows),
                     "seeds_always": sum(k == r["trials"] for k, r in zip(ok, rows)),
@@ -198,12 +226,22 @@ def _fmt(x: float) -> str:
     return "inf" if x == float("inf") else f"{x:.3g}"
 
 
+def _stats(r: dict) -> str:
+    """"median (min-max)", and how many seeds it covers when some could not be measured."""
+    if r["stats"] is None:
+        return "-"
+    text = "{} ({}-{})".format(*map(_fmt, r["stats"]))
+    n = sum(v is not None and not np.isnan(v) for v in r["values"])
+    return text if n == len(r["values"]) else f"{text} [{n} of {len(r['values'])} seeds]"
+
+
 def claims_table(result: dict) -> str:
     """Markdown: one row per claim."""
-    lines = ["| § | the paper | measured (per seed) | median (min-max) | criterion | seeds | verdict |",
+    lines = ["| § | the paper | measured (per seed) | median (min-max) | criterion | seeds | "
+             "verdict |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for r in result["claims"]:
-        stats = "-" if r["stats"] is None else "{} ({}-{})".format(*map(_fmt, r["stats"]))
+        stats = _stats(r)
         seeds = "-" if not r["seeds"] else f"{r['seeds_meeting']}/{r['seeds']}"
         lines.append(f"| {r['section']} | {r['paper']} | {r['quantity']} | {stats} | "
                      f"{r['criterion']} | {seeds} | {r['verdict']} |")
@@ -216,8 +254,7 @@ def compact_table(result: dict) -> str:
              "| --- | --- | --- |"]
     for r in result["claims"]:
         if r["section"] != "ours" and r["stats"] is not None:
-            stats = "{} ({}-{})".format(*map(_fmt, r["stats"]))
-            lines.append(f"| {r['paper']} | {r['quantity']}: {stats} | {r['verdict']} |")
+            lines.append(f"| {r['paper']} | {r['quantity']}: {_stats(r)} | {r['verdict']} |")
     return "\n".join(lines)
 
 
@@ -243,9 +280,35 @@ COMPARISONS = {
 }
 
 
+def _strict(x):
+    """x with inf and nan as the strings "inf", "-inf" and None: strict JSON."""
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_strict(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None if np.isnan(x) else ("inf" if x > 0 else "-inf")
+    return x
+
+
+def _numbers(values: list) -> list:
+    return [float(v) if isinstance(v, str) else v for v in values]  # "inf" -> inf
+
+
 def _load(key: str) -> dict | None:
     path = RESULTS / f"reproduction-{key}.json"
-    return rejudge(json.loads(path.read_text())) if path.is_file() else None
+    if not path.is_file():
+        return None
+    result = json.loads(path.read_text())
+    for row in result["claims"]:
+        row["values"] = _numbers(row["values"])
+    return rejudge(result)
+
+
+def save(key: str, result: dict) -> Path:
+    path = RESULTS / f"reproduction-{key}.json"
+    path.write_text(json.dumps(_strict(result), indent=1, allow_nan=False) + "\n")
+    return path
 
 
 def compare_table(keys) -> str | None:
@@ -254,32 +317,39 @@ def compare_table(keys) -> str | None:
     results = [_load(k) for k in keys]
     if any(r is None for r in results):
         return None
-    head = "| measured | " + " | ".join(f"`{k}` ({r['seeds']} seeds)" for k, r in zip(keys, results))
+    head = "| measured | " + " | ".join(f"`{k}` ({r['seeds']} seeds)"
+                                        for k, r in zip(keys, results))
     lines = [head + " |", "| --- |" + " --- |" * len(keys)]
-    for i, row in enumerate(results[0]["claims"]):
+    for row in results[0]["claims"]:
         cells = []
         for r in results:
-            c = r["claims"][i]
-            cells.append("-" if c["stats"] is None else
+            c = next((c for c in r["claims"] if c["quantity"] == row["quantity"]), None)
+            cells.append("-" if c is None or c["stats"] is None else
                          f"{_fmt(c['stats'][0])} ({c['seeds_meeting']}/{c['seeds']})")
         lines.append(f"| {row['quantity']} | " + " | ".join(cells) + " |")
     for i, row in enumerate(results[0]["robustness"]):
         cells = [f"{r['robustness'][i]['successes']}/{r['robustness'][i]['trials']}"
                  for r in results]
-        lines.append(f"| robustness, {row['name']}: runs that succeed | " + " | ".join(cells) + " |")
+        lines.append(f"| robustness, {row['name']}: runs that succeed | "
+                     + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def summary_table() -> str:
     """Markdown: per product task, how many claims are reproduced, partly, not, not tested."""
     words = ("reproduced", "partly", "not reproduced", "not tested")
-    lines = ["| experiment | seeds | " + " | ".join(words) + " |", "| --- | --- |" + " --- |" * 4]
+    lines = ["| experiment | seeds | claims of the paper: " + ", ".join(words)
+             + " | our checks: " + ", ".join(words[:3]) + " |", "| --- | --- | --- | --- |"]
     for task in TASKS:
         r = _load(task)
         if r is None:
             continue
-        counts = [sum(c["verdict"] == w for c in r["claims"]) for w in words]
-        lines.append(f"| `{task}` | {r['seeds']} | " + " | ".join(map(str, counts)) + " |")
+        paper = [sum(c["verdict"] == w and c["section"] != "ours" for c in r["claims"])
+                 for w in words]
+        ours = [sum(c["verdict"] == w and c["section"] == "ours" for c in r["claims"])
+                for w in words[:3]]
+        lines.append(f"| `{task}` | {r['seeds']} | {', '.join(map(str, paper))} | "
+                     f"{', '.join(map(str, ours))} |")
     return "\n".join(lines)
 
 
@@ -327,11 +397,14 @@ def main(argv=None) -> int:
         if args.table_only:
             result = _load(key)
             if result is None:
-                p.error(f"no results for {key} in {RESULTS.relative_to(ROOT)}; run without --table-only")
+                p.error(f"no results for {key} in {RESULTS.relative_to(ROOT)}; "
+                        "run without --table-only")
+            result = fill_missing(result, name, seed_dirs(out, result["seeds"]))
+            save(key, result)  # judged again by today's claims
         else:
             dirs = train_seeds(name, args.seeds, out, extra, plots=docs)
             result = measure(name, dirs)
-        wall = time.perf_counter() - t0
+        wall = result["wall_s"] if args.table_only else time.perf_counter() - t0
         table = claims_table(result)
         print(f"\n#### {key}: {result.get('seeds', args.seeds)} seeds ({wall:.0f} s)\n\n{table}",
               flush=True)
@@ -339,13 +412,13 @@ def main(argv=None) -> int:
             meta = {"task": name, "key": key, "seeds": args.seeds, "elites": args.elites,
                     "wall_s": round(wall, 1), **machine()}
             RESULTS.mkdir(exist_ok=True)
-            path = RESULTS / f"reproduction-{key}.json"
-            path.write_text(json.dumps({**meta, **result}, indent=1) + "\n")
+            path = save(key, {**meta, **result})
             print(f"wrote {path.relative_to(ROOT)}", file=sys.stderr)
         robust = robustness_table(result)
         print(f"\n{robust}", flush=True)
-        if not args.no_write and not (write_tables(key, table)
-                                      and write_tables(f"robustness:{key}", robust)):
+        written = args.no_write or (write_tables(key, table)
+                                    and write_tables(f"robustness:{key}", robust))
+        if not written and name in TASKS and args.elites is None:
             print(f"REPRODUCTION.md lacks the markers for {key}; tables printed only",
                   file=sys.stderr)
         if docs:

@@ -228,7 +228,8 @@ def parser():
                    help="a policy.npz written by python -m pi2jax.train")
     p.add_argument("--trials", type=_positive_int(1), default=TRIALS,
                    help=f"noise seeds per sensor-noise level (default {TRIALS})")
-    p.add_argument("--seed", type=_positive_int(0, 2**32 - 1), default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--seed", type=_positive_int(0, 2**32 - 1), default=0,
+                   help="seed of the sensor noise (default 0)")
     p.add_argument("--out", type=Path, default=None, metavar="FILE.json",
                    help="where to write the results (default: robustness.json beside the policy)")
     return p

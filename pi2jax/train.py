@@ -428,8 +428,6 @@ def _via_marks(cost, dt) -> list:
 
 
 SUCCESS_TERMS = ("switch", "door")
-LEVER_MOVES_RAD = 0.02  # the switch's lever counts as moving this far from rest (phantom_switch)
-DOOR_MOVES_RAD = 0.005  # the door counts as moving this far open (cbi_door.DOOR_MOVES)
 
 
 class _Object(NamedTuple):
@@ -446,7 +444,11 @@ class _Object(NamedTuple):
 
 
 def _object(cost) -> _Object | None:
-    """The switch's lever or the door, found from the task's cost parameters; None if neither."""
+    """The switch's lever or the door, found from the task's cost parameters; None if neither.
+    Motion onset uses the tasks' own thresholds (phantom_switch.LEVER_MOVES, cbi_door.DOOR_MOVES)."""
+    from pi2jax.tasks.cbi_door import DOOR_MOVES as DOOR_MOVES_RAD
+    from pi2jax.tasks.phantom_switch import LEVER_MOVES as LEVER_MOVES_RAD
+
     if "switch_qpos" in cost and "threshold" in cost:
         return _Object("lever", int(cost["switch_qpos"]), float(cost["threshold"]),
                        LEVER_MOVES_RAD, False, "lever angle [rad]", "switch threshold")

@@ -44,11 +44,13 @@ def test_every_claim_reads_the_committed_run(task):
 
 def test_a_stored_result_is_judged_again_by_todays_criteria():
     claim = claims.CLAIMS["phantom_switch"][0]
-    stored = {"task": "phantom_switch", "claims": [
+    stored = {"task": "phantom_switch", "seeds": 10, "claims": [
         {"quantity": claim.quantity, "values": [0.0] * 4 + [1.0] * 6, "verdict": "reproduced"}]}
-    row = reproduction.rejudge(stored)["claims"][0]
-    assert (row["seeds_meeting"], row["verdict"]) == (4, "not reproduced")
-    assert row["stats"] == (1.0, 0.0, 1.0)
+    rows = reproduction.rejudge(stored)["claims"]
+    assert [r["quantity"] for r in rows] == [c.quantity for c in claims.CLAIMS["phantom_switch"]]
+    assert (rows[0]["seeds_meeting"], rows[0]["verdict"]) == (4, "not reproduced")
+    assert rows[0]["stats"] == (1.0, 0.0, 1.0)
+    assert rows[1]["verdict"] == "not tested"  # a claim the stored result lacks
 
 
 def test_tables_go_between_their_markers_only(tmp_path):
@@ -98,3 +100,12 @@ def test_the_committed_seed_0_policy_succeeds_in_mujoco_c_as_in_mjx(task):
     mjx = json.loads((d / "summary.json").read_text())
     assert summary["success"] == mjx["success"] == 1.0
     np.testing.assert_allclose(cost, mjx["cost_final"], rtol=1e-3)
+
+
+def test_local_gain_peaks_count_a_plateau_once_and_not_a_rising_end():
+    kp = np.array([[1, 1], [2, 1], [3, 1], [3, 2], [2, 2], [1, 1], [2, 3]], float)  # (N, D)
+    peaks = claims.local_peak_times(kp, 0.5)
+    assert [p.tolist() for p in peaks] == [[1.0], [1.5]]
+    c = {"kp_local_peaks_s": [p.tolist() for p in peaks]}
+    assert claims.joints_peaking_in(c, "kp_local_peaks_s", [(0.9, 1.1), (0.0, 1.0)]) == 1.0
+    assert claims.joints_peaking_in({}, "kp_local_peaks_s", [(0, 1)] * 2) is None

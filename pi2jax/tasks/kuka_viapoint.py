@@ -7,7 +7,8 @@ new roll-outs, plus (our choice) the 2 best of the previous update reused, K = 6
 
 Gravity: the feed-forward term T_ff of Eq. 20 is the model's gravity torque times
 ``gravity_compensation`` (1 = a perfect gravity model, 0 = the PD law alone holds the arm up), applied
-by MuJoCo as ``gravcomp`` on every moving body. REPRODUCTION.md gives the measurements behind the default.
+by MuJoCo as ``gravcomp`` on every moving body. REPRODUCTION.md gives the measurements behind the
+default.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ def model_with_gravity_compensation(fraction: float, xml=None) -> str:
     if np.all(open_model(xml).body_gravcomp[1:] == fraction):
         return xml
     text = xml if is_xml_text(xml) else Path(xml).read_text()
-    edited = re.sub(r'gravcomp="[^"]*"', f'gravcomp="{fraction!r}"', text)
+    edited = re.sub(r'(<body\b[^>]*?\s)gravcomp="[^"]*"', rf'\g<1>gravcomp="{float(fraction)!r}"',
+                    text)  # the attribute of body elements only, not comments or actuatorgravcomp
     if np.all(open_model(edited).body_gravcomp[1:] == fraction):
         return edited
     spec = open_spec(xml)  # bodies without a gravcomp attribute: MuJoCo writes the model anew
@@ -59,7 +61,7 @@ def model_with_gravity_compensation(fraction: float, xml=None) -> str:
 
 
 def _pose_numbers(xml, goal) -> dict:
-    """Joint ranges (D,) [rad] and the end-effector position (3,) [m] at the goal pose, for the summary."""
+    """Joint ranges (D,) [rad] and the end-effector position (3,) [m] at the goal pose (summary)."""
     from pi2jax.model_source import open_model
 
     m = open_model(xml)
@@ -103,7 +105,8 @@ def summary(evaluation, hyper, dt) -> dict:
     kp = np.asarray(evaluation.plan.kp)
     t_via = via * dt
     peaks = np.argmax(kp, axis=0) * dt
-    out["joints_peaking_0.25s_before_via"] = float(np.sum((peaks >= t_via - 0.25) & (peaks <= t_via)))
+    before = (peaks >= t_via - 0.25) & (peaks <= t_via)
+    out["joints_peaking_0.25s_before_via"] = float(np.sum(before))
     late = kp[round((t_via + 0.1) / dt):]
     out["joints_at_kmin_0.1s_after_via"] = float(
         np.sum(np.max(late, axis=0) <= 1.1 * np.asarray(hyper.k_min)))

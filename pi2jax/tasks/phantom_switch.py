@@ -19,6 +19,7 @@ from pi2jax.tasks.switch_demo import filtered_demonstration
 
 JOINTS = ("SR", "SFE", "EB")
 K_MIN = (0.2, 0.5, 0.3)  # Nm/rad: the paper's start and minimum gains
+LEVER_MOVES = 0.02  # rad: the lever counts as moving (touched and pushed) this far from rest
 
 # Choices where the paper is silent or gives numbers for another basis (REPRODUCTION.md):
 K_MAX = 30.0
@@ -37,12 +38,12 @@ def cost(record, plan, c, dt):
 
 def summary(evaluation, hyper, dt) -> dict:
     """Whether the lever ends past its threshold (success, 1/0), its final angle and its margin over
-    the threshold [rad], when it starts to move (0.02 rad from rest) [s], the EB gain's peak time [s]
+    the threshold [rad], when it starts to move (LEVER_MOVES from rest) [s], the EB gain's peak time [s]
     and the mean gain [Nm/rad]."""
     c = hyper.cost
     lever = np.asarray(evaluation.record.qpos)[:, int(c["switch_qpos"])]
     kp = np.asarray(evaluation.plan.kp)
-    moving = np.flatnonzero(np.abs(lever - lever[0]) > 0.02)
+    moving = np.flatnonzero(np.abs(lever - lever[0]) > LEVER_MOVES)
     flipped = float(lever[-1] > float(c["threshold"]))
     return {"switch_flipped": flipped, "success": flipped, "switch_angle_final": float(lever[-1]),
             "switch_margin_rad": float(lever[-1] - float(c["threshold"])),
