@@ -11,7 +11,8 @@ the KUKA's with its final reference and gains held for 10 s after the motion. Ea
 ``benchmarks/results/reproduction-<task>.json``, puts the tables into REPRODUCTION.md between its
 ``<!-- reproduction:KEY:begin/end -->`` markers (unless ``--no-write``), and copies seed 0's figures,
 history, summary and policy to ``docs/<task>/`` (product tasks at their defaults, unless ``--no-docs``).
-``--table-only`` writes the tables again from the results already in ``benchmarks/results/``. Variants of
+``--table-only`` writes the tables again from the results already in ``benchmarks/results/`` (and,
+when the runs are still in ``--out``, the seeds' learning curves). Variants of
 ``benchmarks.variants`` (e.g. ``kuka_viapoint_no_feedforward``) are measured against the claims of the
 task they vary.
 """
@@ -353,11 +354,23 @@ def summary_table() -> str:
     return "\n".join(lines)
 
 
+def draw_seed_curves(task: str, dirs: list[Path]) -> Path:
+    """docs/<task>/learning_curve_seeds.png: every seed's evaluation cost, their median and
+    interquartile band (``pi2jax.plots.learning_curve_seeds``)."""
+    from pi2jax import plots
+
+    costs = np.array([_history(d)["cost"] for d in dirs])  # (S, U + 1)
+    path = ROOT / "docs" / task / "learning_curve_seeds.png"
+    plots.learning_curve_seeds(np.arange(costs.shape[1]), costs, path,
+                               title=f"{task}: {len(dirs)} seeds")
+    return path
+
+
 def copy_docs(task: str, run: Path) -> None:
     """Seed 0's figures, history, summary and policy into docs/<task>/ (stale ones removed)."""
     dest = ROOT / "docs" / task
     dest.mkdir(parents=True, exist_ok=True)
-    for old in [*dest.glob("*.png"), *(dest / f for f in DOC_FILES)]:
+    for old in [*dest.glob("*.png"), *(dest / f for f in DOC_FILES)]:  # seeds' curve: redrawn
         old.unlink(missing_ok=True)
     for f in [*run.glob("*.png"), *(run / f for f in DOC_FILES)]:
         shutil.copy2(f, dest / f.name)
@@ -399,8 +412,12 @@ def main(argv=None) -> int:
             if result is None:
                 p.error(f"no results for {key} in {RESULTS.relative_to(ROOT)}; "
                         "run without --table-only")
-            result = fill_missing(result, name, seed_dirs(out, result["seeds"]))
+            dirs = seed_dirs(out, result["seeds"])
+            result = fill_missing(result, name, dirs)
             save(key, result)  # judged again by today's claims
+            if name in TASKS and args.elites is None and not args.no_docs and all(
+                    (d / "history.csv").is_file() for d in dirs):
+                draw_seed_curves(name, dirs)  # from the runs still in --out
         else:
             dirs = train_seeds(name, args.seeds, out, extra, plots=docs)
             result = measure(name, dirs)
@@ -423,6 +440,7 @@ def main(argv=None) -> int:
                   file=sys.stderr)
         if docs:
             copy_docs(name, dirs[0])
+            draw_seed_curves(name, dirs)
     if not args.no_write:
         write_tables("summary", summary_table())
         phantom = _load("phantom_viapoint")
