@@ -420,11 +420,13 @@ def _via_points(cost, dt) -> list:
 
 
 def _via_marks(cost, dt) -> list:
-    """A "via-point" time mark (label, t [s], None) for one task-space via-point time (a scalar
-    cost key via_step); per-joint via-points (arrays) are drawn as circles instead."""
-    if "via_step" in cost and np.ndim(cost["via_step"]) == 0:
-        return [("via-point", float(cost["via_step"]) * dt, None)]
-    return []
+    """Time marks (label, t [s], None) at the via-point times (cost key via_step): one for a
+    task-space via-point, one per time for per-joint via-points (drawn as circles too)."""
+    if "via_step" not in cost:
+        return []
+    steps = np.atleast_1d(np.asarray(cost["via_step"]))
+    label = "via-point" if steps.size == 1 else "via-point times"
+    return [(label, float(k) * dt, None) for k in steps]
 
 
 SUCCESS_TERMS = ("switch", "door")

@@ -106,7 +106,8 @@ def test_lever_moves_either_way_and_via_point_marks(switch_task):
     assert train._via_marks({"via_step": np.int32(250)}, 0.002) == [("via-point", 0.5, None)]
     per_joint = {"via_step": np.array([10, 20]), "via_joint": np.array([0, 1]),
                  "via_target": np.array([0.1, 0.2])}
-    assert train._via_marks(per_joint, DT) == []
+    assert train._via_marks(per_joint, DT) == [("via-point times", 10 * DT, None),
+                                               ("via-point times", 20 * DT, None)]
     assert train._via_points(per_joint, DT) == [(0, 0.1, 0.1), (1, 0.2, 0.2)]
 
 
