@@ -172,22 +172,24 @@ def rejudge(result: dict) -> dict:
     return {**result, "claims": rows}
 
 
-def fill_missing(result: dict, name: str, dirs: list[Path]) -> dict:
-    """Claims added since ``result`` was measured, computed from the runs' history, summary and
-    policy when they are still in ``dirs`` (claims that need the C replay stay unmeasured)."""
-    stored = {r["quantity"] for r in result["claims"] if any(v is not None for v in r["values"])}
-    missing = [c for c in CLAIMS[base_task(name)] if c.quantity not in stored]
-    if not missing or not all((d / "summary.json").is_file() for d in dirs):
+def refresh(result: dict, name: str, dirs: list[Path]) -> dict:
+    """``result`` with every claim computed again by today's code from the runs' history, summary
+    and policy, when the runs are still in ``dirs``; claims that need the C replay keep their stored
+    values."""
+    if not all((d / "summary.json").is_file() and (d / "policy.npz").is_file() for d in dirs):
         return result
     from pi2jax.tasks import make_task
 
     task = make_task(task_ref(name))
     runs = [(_history(d), json.loads((d / "summary.json").read_text()),
              policy_numbers(task, d / "policy.npz")) for d in dirs]
-    rows = {r["quantity"]: r for r in result["claims"]}
-    for claim in missing:
-        rows[claim.quantity] = judge(claim, [_value(claim, *run) for run in runs])
-    return rejudge({**result, "claims": list(rows.values())})
+    stored = {r["quantity"]: r["values"] for r in result["claims"]}
+    rows = []
+    for claim in CLAIMS[base_task(name)]:
+        new = [_value(claim, *run) for run in runs]
+        old = stored.get(claim.quantity, [None] * len(runs))
+        rows.append(judge(claim, [o if v is None else v for v, o in zip(new, old)]))
+    return {**result, "claims": rows}
 
 
 def robustness_rows(task, policy_path: Path) -> list[dict]:
@@ -231,9 +233,12 @@ def _stats(r: dict) -> str:
     """"median (min-max)", and how many seeds it covers when some could not be measured."""
     if r["stats"] is None:
         return "-"
-    text = "{} ({}-{})".format(*map(_fmt, r["stats"]))
+    return "{} ({}-{})".format(*map(_fmt, r["stats"])) + _measured_note(r)
+
+
+def _measured_note(r: dict) -> str:
     n = sum(v is not None and not np.isnan(v) for v in r["values"])
-    return text if n == len(r["values"]) else f"{text} [{n} of {len(r['values'])} seeds]"
+    return "" if n == len(r["values"]) else f" [{n} of {len(r['values'])} seeds]"
 
 
 def claims_table(result: dict) -> str:
@@ -326,7 +331,8 @@ def compare_table(keys) -> str | None:
         for r in results:
             c = next((c for c in r["claims"] if c["quantity"] == row["quantity"]), None)
             cells.append("-" if c is None or c["stats"] is None else
-                         f"{_fmt(c['stats'][0])} ({c['seeds_meeting']}/{c['seeds']})")
+                         f"{_fmt(c['stats'][0])} ({c['seeds_meeting']}/{c['seeds']})"
+                         + _measured_note(c))
         lines.append(f"| {row['quantity']} | " + " | ".join(cells) + " |")
     for i, row in enumerate(results[0]["robustness"]):
         cells = [f"{r['robustness'][i]['successes']}/{r['robustness'][i]['trials']}"
@@ -413,7 +419,7 @@ def main(argv=None) -> int:
                 p.error(f"no results for {key} in {RESULTS.relative_to(ROOT)}; "
                         "run without --table-only")
             dirs = seed_dirs(out, result["seeds"])
-            result = fill_missing(result, name, dirs)
+            result = refresh(result, name, dirs)
             save(key, result)  # judged again by today's claims
             if name in TASKS and args.elites is None and not args.no_docs and all(
                     (d / "history.csv").is_file() for d in dirs):
