@@ -1,7 +1,7 @@
 """Every claim of the paper's Section 5 about results, as a number per training run and a test.
 
 A claim's ``value(h, s, c)`` reads one run: h, its history (column -> (U + 1,) array over updates 0..U);
-s, its summary.json; c, its replay in MuJoCo's C engine (:func:`benchmarks.reproduction.replay_checks`).
+s, its summary.json; c, its replay in MuJoCo's C engine (:func:`benchmarks.reproduction.seed_checks`).
 ``holds(value)`` says whether that run meets the claim. Over seeds, a claim is "reproduced" when every
 seed meets it, "partly" when at least half do, and "not reproduced" otherwise; a claim whose value is
 None for every seed (nothing in this project can measure it) is "not tested".
@@ -97,6 +97,13 @@ def joints_peaking_in(c, key, windows) -> float | None:
                      for t, (lo, hi) in zip(c[key], windows)))
 
 
+def _succeeds_in_c(quantity: str) -> Claim:
+    """Our check that the learned policy, replayed in MuJoCo C, meets the task's success measure
+    (``quantity`` says which)."""
+    return Claim("ours", "(the learned policy also succeeds in MuJoCo's C engine)", quantity, "1",
+                 lambda h, s, c: c.get("success"), lambda v: v == 1)
+
+
 def _gain_rank(s, prefix, joint) -> float:
     values = [s[f"{prefix}_{j}"] for j in KUKA_JOINTS]
     return float(1 + sorted(values, reverse=True).index(s[f"{prefix}_{joint}"]))
@@ -130,9 +137,7 @@ PHANTOM_VIAPOINT = (
           lambda h, s, c: float(sum(abs(s[f"kp_peak_time_{j}"] - t) <= 0.2
                                     for j, t in zip(PHANTOM_JOINTS, (0.4, 0.8, 1.2)))),
           lambda v: v == 3),
-    Claim("ours", "(the learned policy also succeeds in MuJoCo's C engine)",
-          "C replay: every via-point error < 0.01 rad (1/0)", "1",
-          lambda h, s, c: c.get("success"), lambda v: v == 1),
+    _succeeds_in_c("C replay: every via-point error < 0.01 rad (1/0)"),
 )
 
 KUKA_VIAPOINT = (
@@ -181,9 +186,7 @@ KUKA_VIAPOINT = (
     Claim("ours", "(physically sane, after the hold)", "C replay with the hold: smallest joint "
           "distance from a limit [rad]", "> 0.05",
           lambda h, s, c: c.get("hold_limit_margin_rad"), lambda v: v > 0.05),
-    Claim("ours", "(the learned policy also succeeds in MuJoCo's C engine)",
-          "C replay: via-point within 1 cm, no joint on a limit (1/0)", "1",
-          lambda h, s, c: c.get("success"), lambda v: v == 1),
+    _succeeds_in_c("C replay: via-point within 1 cm, no joint on a limit (1/0)"),
 )
 
 PHANTOM_SWITCH = (
@@ -211,9 +214,7 @@ PHANTOM_SWITCH = (
           lambda v: v <= 1),
     Claim("5.2.3", "learning is faster on the real robot than in simulation",
           "(no real robot here)", "-", lambda h, s, c: None, lambda v: False),
-    Claim("ours", "(the learned policy also succeeds in MuJoCo's C engine)",
-          "C replay flips the switch (1/0)", "1", lambda h, s, c: c.get("success"),
-          lambda v: v == 1),
+    _succeeds_in_c("C replay flips the switch (1/0)"),
 )
 
 CBI_DOOR = (
@@ -245,9 +246,7 @@ CBI_DOOR = (
           "thanks to the elites", "longest run of failed evaluations after the first success",
           "<= 1", lambda h, s, c: _longest_failure_after_success(h["cost_door"] <= 1e-6),
           lambda v: v <= 1),
-    Claim("ours", "(the learned policy also succeeds in MuJoCo's C engine)",
-          "C replay reaches psi_max (1/0)", "1", lambda h, s, c: c.get("success"),
-          lambda v: v == 1),
+    _succeeds_in_c("C replay reaches psi_max (1/0)"),
 )
 
 CLAIMS = {"phantom_viapoint": PHANTOM_VIAPOINT, "kuka_viapoint": KUKA_VIAPOINT,

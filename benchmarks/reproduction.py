@@ -86,44 +86,59 @@ def seed_dirs(out: Path, seeds: int) -> list[Path]:
     return [out / "seed_0"] + [out / "batch" / f"seed_{s}" for s in range(1, seeds)]
 
 
-def policy_numbers(task, policy_path: Path) -> dict:
-    """What the claims read from the policy file itself: each joint's local gain peaks [s]."""
+def policy_arrays(policy_path: Path) -> list[np.ndarray]:
+    """(q_d, qd_d, kp, kd) of a policy.npz, (N, D) float64 each."""
     from pi2jax import policy as policy_file
 
-    peaks = local_peak_times(policy_file.load(policy_path)["kp"], task.spec.dmp.dt)
+    p = policy_file.load(policy_path)
+    return [np.asarray(p[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
+
+
+def policy_numbers(task, arrays) -> dict:
+    """What the claims read from the policy itself: each joint's local gain peaks [s]."""
+    peaks = local_peak_times(arrays[2], task.spec.dmp.dt)
     return {"kp_local_peaks_s": [t.tolist() for t in peaks]}
 
 
-def replay_checks(task, policy_path: Path) -> dict:
-    """The policy replayed in MuJoCo C: its task success (1/0); for the KUKA also, with the last
-    pose and gains held for HOLD_S after the motion: how long after the motion the end-effector
-    comes within GOAL_CM of its goal-pose position and stays there [s] (inf: not within HOLD_S), and
-    the smallest joint distance from a limit over motion and hold [rad]."""
-    import jax.numpy as jnp
-
-    from pi2jax import policy as policy_file
+def hold_checks(task, arrays) -> dict:
+    """For the KUKA (cost key goal_ee): the policy replayed in MuJoCo C with its last reference and
+    gains held for HOLD_S after the motion: how long after the motion the end-effector comes within
+    GOAL_CM of its goal-pose position and stays there [s] (inf: not within HOLD_S), and the smallest
+    joint distance from a limit over motion and hold [rad]. {} for the other tasks."""
     from pi2jax import replay
-    from pi2jax.rollout import Plan
 
-    p = policy_file.load(policy_path)
-    arrays = [np.asarray(p[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
-    rec = replay.simulate(task, *arrays)
-    _, _, summary = replay.score(task, rec, Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
-    out = {"success": summary.get("success"), **policy_numbers(task, policy_path)}
     c = task.hyper.cost
-    if "goal_ee" in c:
-        n, dt = arrays[0].shape[0], task.spec.dmp.dt
-        held = [np.concatenate([a, np.repeat(a[-1:] * (k != 1), round(HOLD_S / dt), axis=0)])
-                for k, a in enumerate(arrays)]  # qd_d (k = 1) held at 0
-        rec = replay.simulate(task, *held)
-        q = rec["q"]
-        distance = np.linalg.norm(rec["sites"][n - 1:, 0] - np.asarray(c["goal_ee"]), axis=1)
-        far = distance > GOAL_CM / 100
-        out["settle_s"] = float("inf") if far[-1] else float(np.flatnonzero(far)[-1] + 1) * dt \
-            if far.any() else 0.0
-        out["hold_limit_margin_rad"] = float(
-            np.minimum(q - np.asarray(c["q_lo"]), np.asarray(c["q_hi"]) - q).min())
-    return out
+    if "goal_ee" not in c:
+        return {}
+    n, dt = arrays[0].shape[0], task.spec.dmp.dt
+    held = [np.concatenate([a, np.repeat(a[-1:] * (k != 1), round(HOLD_S / dt), axis=0)])
+            for k, a in enumerate(arrays)]  # qd_d (k = 1) held at 0
+    rec = replay.simulate(task, *held)
+    q = rec["q"]
+    distance = np.linalg.norm(rec["sites"][n - 1:, 0] - np.asarray(c["goal_ee"]), axis=1)
+    far = np.flatnonzero(distance > GOAL_CM / 100)
+    if not far.size:
+        settle = 0.0
+    elif far[-1] == len(distance) - 1:
+        settle = float("inf")
+    else:
+        settle = float(far[-1] + 1) * dt
+    return {"settle_s": settle,
+            "hold_limit_margin_rad": float(
+                np.minimum(q - np.asarray(c["q_lo"]), np.asarray(c["q_hi"]) - q).min())}
+
+
+def seed_checks(task, policy_path: Path) -> tuple[dict, list[dict]]:
+    """One seed's policy in MuJoCo C: what the claims read of it (success of the plain replay,
+    local gain peaks, the KUKA's hold) and its robustness rows (``pi2jax.robustness.evaluate``,
+    ROBUSTNESS_TRIALS noise seeds a level; the first row is the plain replay)."""
+    from pi2jax import robustness
+
+    arrays = policy_arrays(policy_path)
+    rows = robustness.evaluate(task, arrays, trials=ROBUSTNESS_TRIALS)
+    c = {"success": rows[0]["success"][0], **policy_numbers(task, arrays),
+         **hold_checks(task, arrays)}
+    return c, rows
 
 
 def _value(claim, h, s, c) -> float | None:
@@ -143,9 +158,9 @@ def measure(name: str, dirs: list[Path]) -> dict:
     task = make_task(task_ref(name))
     per_seed, robust = [], []
     for d in dirs:
-        h, s = _history(d), json.loads((d / "summary.json").read_text())
-        per_seed.append((h, s, replay_checks(task, d / "policy.npz")))
-        robust.append(robustness_rows(task, d / "policy.npz"))
+        c, rows = seed_checks(task, d / "policy.npz")
+        per_seed.append((_history(d), json.loads((d / "summary.json").read_text()), c))
+        robust.append(rows)
     values = [[_value(claim, *seed) for seed in per_seed] for claim in CLAIMS[base_task(name)]]
     rows = [judge(claim, v) for claim, v in zip(CLAIMS[base_task(name)], values)]
     return {"claims": rows, "robustness": _pool(robust),
@@ -182,7 +197,7 @@ def refresh(result: dict, name: str, dirs: list[Path]) -> dict:
 
     task = make_task(task_ref(name))
     runs = [(_history(d), json.loads((d / "summary.json").read_text()),
-             policy_numbers(task, d / "policy.npz")) for d in dirs]
+             policy_numbers(task, policy_arrays(d / "policy.npz"))) for d in dirs]
     stored = {r["quantity"]: r["values"] for r in result["claims"]}
     rows = []
     for claim in CLAIMS[base_task(name)]:
@@ -190,16 +205,6 @@ def refresh(result: dict, name: str, dirs: list[Path]) -> dict:
         old = stored.get(claim.quantity, [None] * len(runs))
         rows.append(judge(claim, [o if v is None else v for v, o in zip(new, old)]))
     return {**result, "claims": rows}
-
-
-def robustness_rows(task, policy_path: Path) -> list[dict]:
-    """``pi2jax.robustness.evaluate`` of one policy (ROBUSTNESS_TRIALS noise seeds a level)."""
-    from pi2jax import policy as policy_file
-    from pi2jax import robustness
-
-    p = policy_file.load(policy_path)
-    arrays = [np.asarray(p[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
-    return robustness.evaluate(task, arrays, trials=ROBUSTNESS_TRIALS)
 
 
 def _pool(per_seed: list[list[dict]]) -> list[dict]:
@@ -286,17 +291,6 @@ COMPARISONS = {
 }
 
 
-def _strict(x):
-    """x with inf and nan as the strings "inf", "-inf" and None: strict JSON."""
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_strict(v) for v in x]
-    if isinstance(x, float) and not np.isfinite(x):
-        return None if np.isnan(x) else ("inf" if x > 0 else "-inf")
-    return x
-
-
 def _numbers(values: list) -> list:
     return [float(v) if isinstance(v, str) else v for v in values]  # "inf" -> inf
 
@@ -313,7 +307,9 @@ def _load(key: str) -> dict | None:
 
 def save(key: str, result: dict) -> Path:
     path = RESULTS / f"reproduction-{key}.json"
-    path.write_text(json.dumps(_strict(result), indent=1, allow_nan=False) + "\n")
+    from pi2jax.robustness import jsonable
+
+    path.write_text(json.dumps(jsonable(result, infinity="inf"), indent=1, allow_nan=False) + "\n")
     return path
 
 
@@ -383,12 +379,13 @@ def copy_docs(task: str, run: Path) -> None:
 
 
 def machine() -> dict:
+    """The machine and the versions (python, numpy, mujoco, pi2jax, jax) behind a result."""
     import jax
-    import mujoco
+
+    from pi2jax.robustness import versions
 
     return {"machine": platform.platform(), "processor": platform.processor(),
-            "cpus": os.cpu_count(), "python": sys.version.split()[0], "jax": jax.__version__,
-            "mujoco": mujoco.__version__}
+            "cpus": os.cpu_count(), **versions(), "jax": jax.__version__}
 
 
 def main(argv=None) -> int:

@@ -88,8 +88,6 @@ def shift(arrays, steps: int) -> tuple[np.ndarray, ...]:
     such rows. Returns four new (N, D) float64 arrays."""
     q_d, qd_d, kp, kd = (np.asarray(a, float) for a in arrays)
     n, k = q_d.shape[0], int(steps)
-    if k == 0:
-        return q_d.copy(), qd_d.copy(), kp.copy(), kd.copy()
     m = min(abs(k), n)
     out = []
     for name, a in (("q_d", q_d), ("qd_d", qd_d), ("kp", kp), ("kd", kd)):
@@ -207,14 +205,17 @@ def table(rows: list[dict]) -> list[str]:
     return lines
 
 
-def _jsonable(x):
-    """``x`` with non-finite floats as None (strict JSON has no NaN or Infinity)."""
+def jsonable(x, infinity: str | None = None):
+    """``x`` with non-finite floats replaced (strict JSON has no NaN or Infinity): NaN by None,
+    +-inf by ``infinity`` ("inf" gives "inf" and "-inf") or None."""
     if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
+        return {k: jsonable(v, infinity) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v, infinity) for v in x]
     if isinstance(x, float) and not np.isfinite(x):
-        return None
+        if np.isnan(x) or infinity is None:
+            return None
+        return infinity if x > 0 else "-" + infinity
     return x
 
 
@@ -262,7 +263,7 @@ def main(argv=None) -> int:
               "trials": args.trials, "dt": task.spec.dmp.dt, "elapsed_s": elapsed,
               "versions": versions(), "rows": rows}
     try:
-        out.write_text(json.dumps(_jsonable(result), indent=1, allow_nan=False) + "\n")
+        out.write_text(json.dumps(jsonable(result), indent=1, allow_nan=False) + "\n")
     except OSError as err:
         return error(f"cannot write --out {out}: {err.strerror or type(err).__name__}")
     print(f"wrote {out}")
