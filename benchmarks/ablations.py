@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-import pi2jax  # noqa: F401  (XLA flags and CPU devices before JAX starts)
+from pi2jax import cli
 
 
 def _variant(task, **options):
@@ -36,7 +36,7 @@ def _variant(task, **options):
     from pi2jax.task import start_angles
     from pi2jax.tasks import mjcf
 
-    m = open_model(task.spec.model_file)
+    m = open_model(task.info.model_file)
     for name, value in options.items():
         if name == "disable":
             m.opt.disableflags |= int(value)
@@ -72,7 +72,7 @@ def ablate(task_name: str, k: int, reps: int) -> list[str]:
     task = task_with_rollouts(task_name, k)
     n = task.spec.dmp.n_steps
     params = jax.tree.map(lambda x: jnp.broadcast_to(x, (k, *x.shape)), task.theta0)
-    batch = jax.vmap(it.simulate, in_axes=(None, 0))
+    batch = jax.vmap(it.roll_out, in_axes=(None, 0))
     one = jax.jit(batch)
     mesh = rollout_mesh(k)
     sharded = jax.jit(shard_rollouts(batch, mesh)) if mesh is not None else one
@@ -156,6 +156,7 @@ def main(argv=None) -> int:
     p.add_argument("--reps", type=_positive, default=5)
     p.add_argument("--no-settings", action="store_true", help="only the first table")
     args = p.parse_args(argv)
+    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
     print("| task | K | physics step | ms per batch | steps/s | speed-up | max abs q change [rad] |")
     print("| --- | ---: | --- | ---: | ---: | ---: | ---: |")
     for name in args.tasks:

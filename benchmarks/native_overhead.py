@@ -142,7 +142,10 @@ def markdown(rows: list[dict]) -> str:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    from benchmarks.throughput import machine  # (importing it set the XLA flags before JAX started)
+    from benchmarks.throughput import machine
+    from pi2jax import cli
+
+    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
 
     meta = machine()
     print(f"{meta['cpu']}, {meta['cores']} cores; jax {meta['jax']}, mujoco {meta['mujoco']}",

@@ -134,7 +134,7 @@ def profile_task(task_name: str, k: int, reps: int) -> list[dict]:
         return jax.lax.scan(body, initial_carry(task.data, task.spec.wiring), plan)[0]
 
     def rollout_and_cost(task, params):
-        return it.simulate(task, params)[2:]
+        return it.roll_out(task, params)[2:]
 
     fns = {}
     for name, prefix, witness in _stages():
@@ -206,7 +206,9 @@ def markdown(rows: list[dict]) -> str:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    import pi2jax  # noqa: F401  (XLA flags and CPU devices before JAX starts)
+    from pi2jax import cli
+
+    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
     from benchmarks.throughput import machine
 
     meta = machine()

@@ -5,7 +5,7 @@
 
 Per task: seed 0 is one ``python -m pi2jax.train --task T --seed 0`` run with its figures; seeds
 1..S-1 are one ``--seed 1 --seeds S-1 --no-plots`` run (the learners vmapped in one compiled
-function). Every seed's policy is then replayed in MuJoCo's C engine (``pi2jax.replay.simulate``),
+function). Every seed's policy is then replayed in MuJoCo's C engine (``pi2jax.replay.simulate_in_c``),
 the KUKA's with its final reference and gains held for 10 s after the motion. Each claim of
 ``benchmarks.claims`` gets its value per seed, the median and range, and a verdict. Writes
 ``benchmarks/results/reproduction-<task>.json``, puts the tables into REPRODUCTION.md between its
@@ -113,7 +113,7 @@ def hold_checks(task, arrays) -> dict:
     n, dt = arrays[0].shape[0], task.spec.dmp.dt
     held = [np.concatenate([a, np.repeat(a[-1:] * (k != 1), round(HOLD_S / dt), axis=0)])
             for k, a in enumerate(arrays)]  # qd_d (k = 1) held at 0
-    rec = replay.simulate(task, *held)
+    rec = replay.simulate_in_c(task, *held)
     q = rec["q"]
     distance = np.linalg.norm(rec["sites"][n - 1:, 0] - np.asarray(c["goal_ee"]), axis=1)
     far = np.flatnonzero(distance > GOAL_CM / 100)
@@ -401,6 +401,9 @@ def main(argv=None) -> int:
     p.add_argument("--no-docs", action="store_true", help="do not copy seed 0's files to docs/")
     p.add_argument("--no-write", action="store_true", help="do not write REPRODUCTION.md")
     args = p.parse_args(argv)
+    from pi2jax import cli
+
+    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
     if args.seeds < 2:
         p.error(f"--seeds must be >= 2, got {args.seeds}")
     extra = () if args.elites is None else ("--elites", str(args.elites))

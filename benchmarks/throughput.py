@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-import pi2jax  # noqa: F401  (XLA flags and CPU devices before JAX starts)
+from pi2jax import cli
 from benchmarks.variants import VARIANTS
 
 METHODS = ("pi2jax-mjx", "pi2jax-mujoco", "numpy-loop", "c-floor")
@@ -72,7 +72,9 @@ def parser():
 
 
 _RSS_CHILD = """
-import sys, jax, pi2jax
+import sys
+from pi2jax import cli
+cli.setup_cpu()
 from benchmarks.throughput import pi2jax_method, _peak_rss_gb
 from pi2jax.tasks import make_task
 _, run, _ = pi2jax_method(make_task(sys.argv[1], n_rollouts=int(sys.argv[2])), sys.argv[3])
@@ -183,7 +185,7 @@ def numpy_loop_method(task, plans):
 
     from pi2jax.model_source import open_model
 
-    m = open_model(task.spec.model_file)
+    m = open_model(task.info.model_file)
     d = mujoco.MjData(m)
     w = task.spec.wiring
     qi, di, ai = list(w.qpos_idx), list(w.dof_idx), list(w.act_idx)
@@ -210,7 +212,7 @@ def numpy_loop_method(task, plans):
 def c_floor_method(task, plans):
     from pi2jax.native_engine import NativeEngine, pd_actuator_model
 
-    native = pd_actuator_model(NativeEngine(task.spec.model_file, task.spec.wiring))
+    native = pd_actuator_model(NativeEngine(task.info.model_file, task.spec.wiring))
     k1, n, _ = plans.q_d.shape
     model = native.limit(np.asarray(task.hyper.tau_limit, float))
     controls = native.controls(plans)
@@ -327,6 +329,7 @@ def markdown(meta: dict, rows: list[dict], ratios: list[dict]) -> str:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
+    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
     if args.peak_rss:
         return peak_rss(args.tasks, max(args.rollouts))
     t_start = time.perf_counter()

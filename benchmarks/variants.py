@@ -18,7 +18,7 @@ def _kuka(name: str, fraction: float, overrides: dict):
     from pi2jax.tasks import kuka_viapoint
 
     task = kuka_viapoint.make_task(gravity_compensation=fraction, **overrides)
-    return task.replace(spec=task.spec.replace(name=name))
+    return task.replace_info(name=name)
 
 
 def kuka_viapoint_no_feedforward(**overrides):
@@ -42,7 +42,7 @@ VARIANTS = {"kuka_viapoint_no_feedforward": kuka_viapoint_no_feedforward,
 
 
 def _renamed(task, name):
-    return task.replace(spec=task.spec.replace(name=name))
+    return task.replace_info(name=name)
 
 
 # The paper's exploration variances (Section 5.2), read two ways.

@@ -106,7 +106,7 @@ def make_task(n_rollouts: int = 6, n_elite: int = 2, duration: float = 1.0, sigm
         sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain, gamma=gamma,
         n_rollouts=n_rollouts, n_elite=n_elite, n_basis=8, n_basis_gain=8,
     )
-    return task.replace(spec=task.spec.replace(snapshots=(0, 10), figures=("trajectories", "end_effector_paths")))
+    return task.replace_info(snapshots=(0, 10), figures=("trajectories", "end_effector_paths"))
 
 
 def main(argv=None) -> int:
@@ -116,13 +116,15 @@ def main(argv=None) -> int:
     import time
     from pathlib import Path
 
-    import pi2jax  # XLA flags and CPU devices before JAX starts
+    import pi2jax
+
+    pi2jax.configure_cpu()  # one JAX CPU device per core, XLA's safe compile: before JAX starts
 
     pi2jax.enable_compilation_cache()
     import jax
 
     from pi2jax import iteration as it
-    from pi2jax import policy, replay, training
+    from pi2jax import learning, policy, replay
 
     p = argparse.ArgumentParser(prog="python examples/planar_dwell.py", description="pi2jax as a library, on a task of its own")
     p.add_argument("--updates", type=int, default=40, help="PI² updates per run (default 40)")
@@ -134,14 +136,14 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
 
     # 1. A whole run as one compiled function: lax.scan over the updates.
-    state, _, history = training.jit_train(task, it.init(task), jax.random.PRNGKey(0), args.updates)
+    state, _, history = learning.jit_learn(task, it.init(task), jax.random.PRNGKey(0), args.updates)
     final = it.jit_evaluate(task, state.theta)
     print(f"1 run:   cost {float(history.cost[0]):.1f} -> {float(final.cost):.1f} after {args.updates} updates "
           f"({time.perf_counter() - t0:.1f} s with compilation)")
 
     # 2. Eight independent learners in one compiled function: vmap over seeds.
     t0 = time.perf_counter()
-    states, _, histories = training.train_seeds(task, it.init_seeds(task, 8), it.seed_keys(0, 8), args.updates)
+    states, _, histories = learning.learn_seeds(task, it.init_seeds(task, 8), it.seed_keys(0, 8), args.updates)
     finals = jax.vmap(it.evaluate, in_axes=(None, 0))(task, states.theta).cost
     q25, q50, q75 = np.percentile(np.asarray(finals), [25, 50, 75])
     print(f"8 seeds: final cost median {q50:.1f} (interquartile {q25:.1f}-{q75:.1f}) ({time.perf_counter() - t0:.1f} s)")
@@ -154,7 +156,7 @@ def main(argv=None) -> int:
 
     def final_cost(sigma2_traj, key):
         t = task.replace(hyper=hyper._replace(sigma2={**hyper.sigma2, "traj": sigma2_traj}))
-        s, _, _ = training.train(t, it.init(t), key, args.updates)
+        s, _, _ = learning.learn(t, it.init(t), key, args.updates)
         return it.evaluate(t, s.theta).cost
 
     costs = jax.jit(jax.vmap(final_cost, in_axes=(0, None)))(levels, jax.random.PRNGKey(0))
@@ -166,7 +168,7 @@ def main(argv=None) -> int:
     path = policy.save(args.out / "policy.npz", task, jax.device_get(state.theta), jax.device_get(final),
                        task_ref="examples.planar_dwell:make_task")
     saved = policy.load(path)
-    record = replay.simulate(task, *(np.asarray(saved[k], float) for k in ("q_d", "qd_d", "kp", "kd")))
+    record = replay.simulate_in_c(task, *(np.asarray(saved[k], float) for k in ("q_d", "qd_d", "kp", "kd")))
     cost_c, _, success = replay.score(task, record, final.plan)
     print(f"replay:  {path} in mj_step: cost {cost_c:.2f}, MJX {float(final.cost):.2f} "
           f"({100 * (cost_c - float(final.cost)) / float(final.cost):+.2f} %); "

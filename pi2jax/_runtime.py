@@ -1,13 +1,16 @@
-"""Process-wide JAX/XLA settings. Imported first by ``pi2jax/__init__.py``; the only place they are set.
+"""JAX settings for a CPU, applied only when asked: :func:`configure_cpu` and
+:func:`enable_compilation_cache`. Importing pi2jax changes nothing: no environment variable, no
+``jax.config``.
 
-XLA reads ``XLA_FLAGS`` once, when JAX initialises its CPU backend, so these must be in the
-environment before the first array is created. ``--xla_cpu_use_fusion_emitters=false``: with the
-default emitters a vmapped 7-DOF kinematic chain did not finish compiling in 17 minutes on a 2-core
-CPU (LLVM register allocation of one huge fusion); without them it compiles in seconds and the
-3-DOF arm runs 1.2-1.8x faster (docs/performance.md).
+Two settings matter for MJX on a CPU (docs/design.md):
 
-``JAX_NUM_CPU_DEVICES``: one JAX CPU device per core (unless already set), so that the K roll-outs
-can be split over the cores (pi2jax/sharding.py); MJX on one CPU device uses about 1.3 cores.
+- ``xla_cpu_use_fusion_emitters=False``: with XLA's default CPU emitters a vmapped 7-DOF kinematic
+  chain did not finish compiling in 17 minutes on a 2-core CPU (LLVM register allocation of one huge
+  fusion); without them it compiles in seconds and the 3-DOF arm runs 1.2-1.8x faster. pi2jax's own
+  jit-compiled functions pass it as a compile option (:data:`CPU_COMPILER_OPTIONS`), which touches
+  nothing else; :func:`configure_cpu` also puts it in ``XLA_FLAGS`` for the functions you jit.
+- one JAX CPU device per core, so that the K roll-outs can be split over the cores
+  (pi2jax/sharding.py): MJX on one CPU device uses about 1.3 cores.
 """
 
 from __future__ import annotations
@@ -15,35 +18,88 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import sys
+from typing import NamedTuple
 
-_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false",)
-
-
-def _set_xla_flags() -> None:
-    flags = os.environ.get("XLA_FLAGS", "")
-    for flag in _XLA_FLAGS:
-        name = flag.split("=")[0]
-        if name not in flags:
-            flags = f"{flags} {flag}".strip()
-    os.environ["XLA_FLAGS"] = flags
+FUSION_EMITTERS = "xla_cpu_use_fusion_emitters"
 
 
-def _set_cpu_devices() -> None:
-    if "JAX_NUM_CPU_DEVICES" in os.environ:
-        return
-    n = os.cpu_count() or 1
-    if "jax" not in sys.modules:
-        os.environ["JAX_NUM_CPU_DEVICES"] = str(n)
-        return
+def _user_xla_flags() -> str:
+    return os.environ.get("XLA_FLAGS", "")
+
+
+def compiler_options() -> dict:
+    """The compile options pi2jax's jits use: fusion emitters off, unless ``XLA_FLAGS`` already says
+    how to set them (the user's choice wins). A no-op on other backends."""
+    return {} if FUSION_EMITTERS in _user_xla_flags() else {FUSION_EMITTERS: False}
+
+
+CPU_COMPILER_OPTIONS = {FUSION_EMITTERS: False}
+
+
+def jit(fun, **kwargs):
+    """``jax.jit`` with :func:`compiler_options` (read when the function is made)."""
     import jax
 
-    with contextlib.suppress(RuntimeError):  # the backend already started: keep its devices
+    return jax.jit(fun, compiler_options=compiler_options() or None, **kwargs)
+
+
+class CpuSettings(NamedTuple):
+    """What :func:`configure_cpu` left in place. devices: JAX CPU devices; xla_flags: ``XLA_FLAGS``;
+    changed: the settings it changed (empty when the user had set them all)."""
+
+    devices: int
+    xla_flags: str
+    changed: tuple[str, ...]
+
+
+def backend_started() -> bool:
+    """Whether JAX has created its backends (after which device counts and XLA flags are fixed)."""
+    import sys
+
+    if "jax" not in sys.modules:
+        return False
+    from jax._src import xla_bridge
+
+    return xla_bridge.backends_are_initialized()
+
+
+def configure_cpu(devices: int | None = None) -> CpuSettings:
+    """Set up JAX on a CPU for pi2jax: ``devices`` JAX CPU devices (default: one per core) and
+    fusion emitters off in ``XLA_FLAGS``. Call it once, first, before JAX runs anything: the CLI,
+    the benchmarks and the tests do.
+
+    It never overrides a choice already made: a ``JAX_NUM_CPU_DEVICES`` in the environment or a
+    ``jax_num_cpu_devices`` set in ``jax.config`` keeps its device count, and an ``XLA_FLAGS`` that
+    mentions the fusion emitters keeps its value. Raises RuntimeError (one line) once JAX has
+    started, when these can no longer change. The device count goes to ``jax.config`` (this
+    process only); the flag to ``XLA_FLAGS``, which child processes inherit.
+    """
+    if devices is not None and (not isinstance(devices, int) or devices < 1):
+        raise ValueError(f"configure_cpu: devices must be a positive integer, got {devices!r}")
+    env = os.environ.get("JAX_NUM_CPU_DEVICES")
+    if env is not None and not (env.strip().isdigit() and int(env) > 0):
+        raise ValueError(f"JAX_NUM_CPU_DEVICES must be a positive integer, got {env!r}")
+    if backend_started():
+        raise RuntimeError("configure_cpu: JAX has already started (an array was created or a function "
+                           "ran), so its devices and XLA flags are fixed; call it first")
+    import jax
+
+    changed = []
+    flags = _user_xla_flags()
+    if FUSION_EMITTERS not in flags:
+        flags = f"{flags} --{FUSION_EMITTERS}=false".strip()
+        os.environ["XLA_FLAGS"] = flags
+        changed.append("XLA_FLAGS")
+    configured = int(jax.config.jax_num_cpu_devices)
+    if env is not None:
+        n = int(env)
+    elif configured > 0:
+        n = configured
+    else:
+        n = devices or os.cpu_count() or 1
         jax.config.update("jax_num_cpu_devices", n)
-
-
-_set_xla_flags()
-_set_cpu_devices()
+        changed.append("jax_num_cpu_devices")
+    return CpuSettings(n, flags, tuple(changed))
 
 
 def import_mjx():

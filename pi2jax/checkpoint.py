@@ -15,17 +15,18 @@ from pathlib import Path
 import numpy as np
 
 FILE = "checkpoint.npz"
-_STATE = ("update", "elite_state_costs", "elite_terminal_costs", "elite_valid")
+_ELITES = ("state_costs", "terminal_costs", "valid")  # stored as elite_<name>
 
 
 def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed, rows: list, snapshots, skipped=0) -> Path:
-    """Write ``directory/checkpoint.npz`` atomically. state: a PI2State (NumPy or JAX arrays; with a
+    """Write ``directory/checkpoint.npz`` atomically. state: a LearnerState (NumPy or JAX arrays; with a
     leading seed axis S for S learners); n_failed, rows: JSON-able (an int and a list of row dicts, or
     one per learner); skipped: like n_failed, whether the last update was skipped;
     snapshots: {update: {"q", "q_d", "kp", "sites", "qpos"}} (arrays), or a list of S of those."""
     arrays = {f"theta_{g}": np.asarray(v) for g, v in state.theta.items()}
-    arrays |= {f"elite_samples_{g}": np.asarray(v) for g, v in state.elite_samples.items()}
-    arrays |= {name: np.asarray(getattr(state, name)) for name in _STATE}
+    arrays |= {f"elite_samples_{g}": np.asarray(v) for g, v in state.elites.samples.items()}
+    arrays |= {f"elite_{name}": np.asarray(getattr(state.elites, name)) for name in _ELITES}
+    arrays["update"] = np.asarray(state.update)
     per_learner = isinstance(snapshots, list)
     for s, snaps in enumerate(snapshots if per_learner else [snapshots]):
         prefix = f"snap{s}_" if per_learner else "snap_"
@@ -45,7 +46,8 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed,
 
 def load(directory: Path) -> dict:
     """Read ``directory/checkpoint.npz``: {"config", "next_call", "n_failed", "rows", "snapshots", "key",
-    "state": {field: array or {group: array}}}, as :func:`save` was given them. Raises ValueError (one line) when it is missing or unreadable."""
+    "state": {"theta": {group: array}, "update": array, "elites": {"samples": {group: array},
+    "state_costs", "terminal_costs", "valid": array}}}, as :func:`save` was given them. Raises ValueError (one line) when it is missing or unreadable."""
     path = Path(directory) / FILE
     if not path.is_file():
         raise ValueError(f"{directory} holds no checkpoint ({FILE})")
@@ -56,9 +58,9 @@ def load(directory: Path) -> dict:
     except Exception as err:  # a damaged file: say which, in one line
         raise ValueError(f"cannot read {path}: {type(err).__name__}") from None
     groups = sorted(k[len("theta_"):] for k in data if k.startswith("theta_"))
-    state = {"theta": {g: data[f"theta_{g}"] for g in groups},
-             "elite_samples": {g: data[f"elite_samples_{g}"] for g in groups}}
-    state |= {name: data[name] for name in _STATE}
+    elites = {"samples": {g: data[f"elite_samples_{g}"] for g in groups}}
+    elites |= {name: data[f"elite_{name}"] for name in _ELITES}
+    state = {"theta": {g: data[f"theta_{g}"] for g in groups}, "update": data["update"], "elites": elites}
     if meta.pop("per_learner", False):
         snapshots = [{u: _snapshot(data, f"snap{s}_{u}_") for u in ups}
                      for s, ups in enumerate(meta["snapshots"])]

@@ -109,9 +109,9 @@ def _register_types() -> None:
     global _registered
     if _registered:
         return
-    from pi2jax import iteration, rollout
+    from pi2jax import iteration, pi2, rollout
 
-    for cls in (iteration.PI2State, iteration.Metrics, iteration.Evaluation, rollout.Plan, rollout.Record):
+    for cls in (iteration.LearnerState, pi2.Elites, iteration.Metrics, iteration.Evaluation, rollout.Plan, rollout.Record):
         with contextlib.suppress(ValueError):  # already registered
             jax.export.register_namedtuple_serialization(cls, serialized_name=f"pi2jax.{cls.__name__}")
     _registered = True

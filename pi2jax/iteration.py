@@ -20,29 +20,26 @@ import numpy as np
 import optax
 
 from pi2jax import dmp, exported, gains
+from pi2jax._runtime import jit as _jit
 from pi2jax.native_engine import native_rollout
-from pi2jax.ask_tell import decayed_variance, update_with_elites
+from pi2jax.pi2 import Elites, no_elites, update_with_elites
 from pi2jax.rollout import Plan, Record, rollout
 from pi2jax.sharding import shard_rollouts
 from pi2jax.task import GROUPS, Task, start_angles
 
 
-class PI2State(NamedTuple):
+class LearnerState(NamedTuple):
     """The whole learner state (a pytree; checkpoint it as is).
 
     theta: {"traj": (D, B), "gain": (D, B_K)} current policy parameters.
     update: () int32, updates done so far (n in gamma^n).
-    elite_samples: {group: (E, D, B)} or (E, N, D, B) with per-step noise: theta + eps of the
-      reused roll-outs, absolute, so their noise is re-expressed against the new theta.
-    elite_state_costs: (E, N); elite_terminal_costs: (E,); elite_valid: (E,) bool (False until filled).
+    elites: :class:`pi2jax.pi2.Elites`, the E reused roll-outs: samples {group: (E, D, B)}, or
+      (E, N, D, B) with per-step noise; state costs (E, N); terminal costs (E,); valid (E,).
     """
 
     theta: dict
     update: jax.Array
-    elite_samples: dict
-    elite_state_costs: jax.Array
-    elite_terminal_costs: jax.Array
-    elite_valid: jax.Array
+    elites: Elites
 
 
 class Evaluation(NamedTuple):
@@ -78,18 +75,11 @@ def _sample_shape(task: Task, n: int, group: str) -> tuple[int, ...]:
     return (n, *per_step, spec.dmp.n_dofs, b)
 
 
-def init(task: Task) -> PI2State:
+def init(task: Task) -> LearnerState:
     """Initial learner state: theta0, no elites yet."""
-    e, n = task.spec.n_elite, task.spec.dmp.n_steps
-    dtype = task.theta0["traj"].dtype
-    return PI2State(
-        theta=dict(task.theta0),
-        update=jnp.zeros((), jnp.int32),
-        elite_samples={g: jnp.zeros(_sample_shape(task, e, g), dtype) for g in GROUPS},
-        elite_state_costs=jnp.zeros((e, n), dtype),
-        elite_terminal_costs=jnp.zeros((e,), dtype),
-        elite_valid=jnp.zeros((e,), bool),
-    )
+    shapes = {g: _sample_shape(task, 1, g)[1:] for g in GROUPS}
+    elites = no_elites(shapes, task.spec.n_elite, task.spec.dmp.n_steps, task.theta0["traj"].dtype)
+    return LearnerState(theta=dict(task.theta0), update=jnp.zeros((), jnp.int32), elites=elites)
 
 
 def _gain_basis(task: Task) -> dmp.Basis:
@@ -108,7 +98,7 @@ def plan(task: Task, params: dict) -> Plan:
     return Plan(traj.q, traj.qd, kp, gains.damping(kp, hp.xi))
 
 
-def simulate(task: Task, params: dict):
+def roll_out(task: Task, params: dict):
     """One roll-out of one parameter sample: plan, physics, costs.
 
     Returns (plan, record, step_costs {name: (N,)}, terminal_costs {name: ()})."""
@@ -136,11 +126,17 @@ def _evaluation(p: Plan, record: Record, step: dict, terminal: dict) -> Evaluati
 
 def evaluate(task: Task, theta: dict) -> Evaluation:
     """The noiseless roll-out of Table 1's last line: R = phi_N + sum_i r_i of theta."""
-    return _evaluation(*simulate(task, theta))
+    return _evaluation(*roll_out(task, theta))
+
+
+def decayed_variance(sigma2, gamma: jax.Array, update: jax.Array):
+    """sigma^2 gamma^n (Table 1), leaf by leaf of ``sigma2``. optax schedules need a Python decay
+    rate; gamma is an array here so that sweeping it does not recompile."""
+    return jax.tree.map(lambda s2: s2 * gamma ** update.astype(gamma.dtype), sigma2)
 
 
 def noise_variance(task: Task, update: jax.Array) -> dict:
-    """sigma^2 gamma^n per group (Table 1): :func:`pi2jax.ask_tell.decayed_variance` of the task's numbers."""
+    """sigma^2 gamma^n per group (Table 1) of the task's numbers: {group: ()}."""
     return decayed_variance(task.hyper.sigma2, task.hyper.gamma, update)
 
 
@@ -155,7 +151,7 @@ def policy_basis(task: Task) -> tuple[dict, dict]:
     return basis, activations
 
 
-def rollout_samples(task: Task, state: PI2State, key: jax.Array, variance: dict | None = None) -> dict:
+def rollout_samples(task: Task, state: LearnerState, key: jax.Array, variance: dict | None = None) -> dict:
     """The parameters :func:`iteration` simulates for this key: K noisy samples theta + eps,
     eps ~ N(0, sigma^2 gamma^n) per group, and theta itself as row K + 1 (the evaluation).
     variance: {group: ()}, default :func:`noise_variance` of ``state``. Returns {group: (K + 1, [N,] D, B)}."""
@@ -169,7 +165,8 @@ def rollout_samples(task: Task, state: PI2State, key: jax.Array, variance: dict 
     return rows
 
 
-def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Mesh | None = None) -> tuple[PI2State, Metrics]:
+def iteration(task: Task, state: LearnerState, key: jax.Array, mesh: jax.sharding.Mesh | None = None
+              ) -> tuple[LearnerState, Metrics]:
     """One PI² update (Table 1) with elite reuse and one evaluation roll-out. Pure; jit it.
 
     mesh: a 1-D device mesh (:func:`pi2jax.sharding.rollout_mesh`) to split the K new roll-outs
@@ -179,7 +176,7 @@ def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Me
     variance = noise_variance(task, state.update)
     # The K noisy roll-outs and, as row K + 1, the noiseless one of theta: one batch, one physics scan.
     rows = rollout_samples(task, state, key, variance)
-    batch = jax.vmap(simulate, in_axes=(None, 0))
+    batch = jax.vmap(roll_out, in_axes=(None, 0))
     if mesh is not None and task.spec.engine == "mjx":  # the native engine threads by itself
         batch = shard_rollouts(batch, mesh)
     plans, records, step_all, terminal_all = batch(task, rows)
@@ -191,42 +188,32 @@ def iteration(task: Task, state: PI2State, key: jax.Array, mesh: jax.sharding.Me
 
     # New roll-outs first, then the elites of the previous update.
     basis, activations = policy_basis(task)
-    elites = (state.elite_samples, state.elite_state_costs, state.elite_terminal_costs, state.elite_valid)
-    delta, (elite_samples, elite_q, elite_phi, elite_valid), result, valid, finite = update_with_elites(
-        state.theta, {g: rows[g][:n_new] for g in GROUPS}, q_new, phi_new, elites, basis, activations,
-        task.hyper.control_weight, task.hyper.h)
-    theta = optax.apply_updates(state.theta, delta)
+    out = update_with_elites(state.theta, {g: rows[g][:n_new] for g in GROUPS}, q_new, phi_new, state.elites,
+                             basis, activations, task.hyper.control_weight, task.hyper.h)
+    theta = optax.apply_updates(state.theta, out.delta)
     if spec.bound_gain_weights:
         # Footnote 3 bounds the gains, which gain_schedule does for every roll-out. Optionally bound
         # the weights as well (the basis is normalised, so weights in [K_min, K_max] give gains in it):
         # weights below K_min sit where the cost is flat and drift; bounded ones cannot.
         hp = task.hyper
         theta = {**theta, "gain": jnp.clip(theta["gain"], hp.k_min[:, None], hp.k_max[:, None])}
-
-    new_state = PI2State(
-        theta=theta,
-        update=state.update + 1,
-        elite_samples=elite_samples,
-        elite_state_costs=elite_q,
-        elite_terminal_costs=elite_phi,
-        elite_valid=elite_valid,
-    )
+    new_state = LearnerState(theta=theta, update=state.update + 1, elites=out.elites)
     metrics = Metrics(
         cost=evaluation.cost,
         components=evaluation.components,
-        rollout_costs=jnp.where(valid, result.cost_to_go[:, 0], jnp.nan),
-        n_failed=jnp.sum(~finite[:n_new]).astype(jnp.int32),
-        skipped=~jnp.any(valid),
+        rollout_costs=jnp.where(out.valid, out.info.cost_to_go[:, 0], jnp.nan),
+        n_failed=jnp.sum(~out.finite[:n_new]).astype(jnp.int32),
+        skipped=~jnp.any(out.valid),
         noise_variance=variance,
         evaluation=evaluation,
     )
     return new_state, metrics
 
 
-jit_iteration = jax.jit(iteration, static_argnames="mesh")
+jit_iteration = _jit(iteration, static_argnames="mesh")
 
 
-def init_seeds(task: Task, n_seeds: int) -> PI2State:
+def init_seeds(task: Task, n_seeds: int) -> LearnerState:
     """S copies of :func:`init` stacked on a leading axis, for ``jax.vmap`` over seeds."""
     return jax.tree.map(lambda x: jnp.broadcast_to(x, (n_seeds, *x.shape)), init(task))
 
@@ -287,7 +274,7 @@ class CompiledIteration:
         self.task, self._leaves = task, self._place(leaves)
         t0 = time.perf_counter()
         args = (self._leaves, *self._place(example))
-        self._jit, self.from_export = jax.jit(run, **shardings), False
+        self._jit, self.from_export = _jit(run, **shardings), False
         if export_dir is not None and task.spec.engine == "mjx":
             devices = tuple(str(d) for d in (mesh.devices.flat if mesh is not None else jax.devices()[:1]))
             key_ = exported.fingerprint(task, example, devices, label=f"iteration, seeds={n_seeds}")
@@ -296,12 +283,12 @@ class CompiledIteration:
             if lowered is None:
                 lowered = jax.export.export(self._jit)(*args)
                 exported.store(export_dir, key_, lowered)
-            self._jit = jax.jit(lowered.call, **shardings)  # the same program on a hit and on a miss
+            self._jit = _jit(lowered.call, **shardings)  # the same program on a hit and on a miss
         self._jit.lower(*args).compile()  # the jit's first call reuses it
         self.compile_s = time.perf_counter() - t0
 
-    def __call__(self, state: PI2State, key: jax.Array) -> tuple[PI2State, Metrics]:
+    def __call__(self, state: LearnerState, key: jax.Array) -> tuple[LearnerState, Metrics]:
         return self._jit(self._leaves, self._place(state), self._place(key))  # jit's C++ dispatch: faster than the AOT object
 
 
-jit_evaluate = jax.jit(evaluate)
+jit_evaluate = _jit(evaluate)

@@ -161,9 +161,9 @@ def use_engine(task, name: str):
         raise ValueError(f"unknown engine {name!r}; known engines: {', '.join(ENGINES)}")
     if name == "mjx":
         return task.replace(spec=task.spec.replace(engine="mjx"))
-    if not task.spec.model_file:
-        raise ValueError(f"task {task.spec.name} has no model_file for the mujoco engine")
-    engine = NativeEngine(task.spec.model_file, task.spec.wiring)
+    if not task.info.model_file:
+        raise ValueError(f"task {task.info.name} has no model_file for the mujoco engine")
+    engine = NativeEngine(task.info.model_file, task.spec.wiring)
     pd_actuator_model(engine)  # build it now, outside jit, so that a bad model fails here
     return task.replace(spec=task.spec.replace(engine=engine))
 

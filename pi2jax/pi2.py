@@ -9,7 +9,11 @@ Conventions (all arrays, all pure functions, jit/vmap-safe):
   shares one cost-to-go S and therefore one set of probabilities;
 - R = r I per group, with r a scalar (``control_weight[group]``);
 - a roll-out that is not ``valid`` or whose cost-to-go is NaN/inf at any step gets probability 0
-  at every step and is counted in ``n_invalid``; it never enters a mean.
+  at every step and is counted in ``n_excluded``; it never enters a mean.
+
+:func:`update_with_elites` adds the reuse of the best roll-outs of the previous update (Table 1's
+"elites"); it is the one core that both the learner of :mod:`pi2jax.iteration` and the user-facing
+optimizer of :mod:`pi2jax.optimizer` call.
 """
 
 from __future__ import annotations
@@ -20,19 +24,55 @@ import jax
 import jax.numpy as jnp
 
 
-class Pi2Result(NamedTuple):
+class UpdateInfo(NamedTuple):
     """Output of :func:`pi2_update`.
 
     delta: {group: (D, B)} the time-averaged update [dtheta]_j of Table 1.
     probabilities: (K, N) P(tau_{i,k}); each column sums to 1 (or 0 if no roll-out is valid).
     cost_to_go: (K, N) S(tau_{i,k}).
-    n_invalid: () int32, roll-outs that got zero probability (invalid or non-finite S).
+    n_excluded: () int32, roll-outs that got zero probability (not valid, or non-finite S).
     """
 
     delta: dict
     probabilities: jax.Array
     cost_to_go: jax.Array
-    n_invalid: jax.Array
+    n_excluded: jax.Array
+
+
+class Elites(NamedTuple):
+    """The E best roll-outs of the previous update, reused in the next (elite reuse, Table 1).
+
+    samples: {group: (E, [N,] D, B)} their parameters theta + eps, absolute, so that their noise is
+    re-expressed against the new theta; state_costs: (E, N); terminal_costs: (E,);
+    valid: (E,) bool, False for a slot not filled yet.
+    """
+
+    samples: dict
+    state_costs: jax.Array
+    terminal_costs: jax.Array
+    valid: jax.Array
+
+
+def no_elites(sample_shapes: dict, n_elite: int, n_steps: int, dtype=jnp.float32) -> Elites:
+    """E empty elite slots. sample_shapes: {group: the shape of one sample, e.g. (D, B)}."""
+    return Elites(
+        samples={g: jnp.zeros((n_elite, *shape), dtype) for g, shape in sample_shapes.items()},
+        state_costs=jnp.zeros((n_elite, n_steps), dtype),
+        terminal_costs=jnp.zeros((n_elite,), dtype),
+        valid=jnp.zeros((n_elite,), bool),
+    )
+
+
+class EliteUpdate(NamedTuple):
+    """Output of :func:`update_with_elites`. delta: {group: (D, B)}; elites: the new :class:`Elites`;
+    info: the :class:`UpdateInfo` over the K + E roll-outs (new first); valid: (K + E,) bool, the
+    roll-outs that were weighted; finite: (K + E,) bool, those with finite costs."""
+
+    delta: dict
+    elites: Elites
+    info: UpdateInfo
+    valid: jax.Array
+    finite: jax.Array
 
 
 def noise_coefficients(basis: jax.Array, eps: jax.Array) -> jax.Array:
@@ -112,7 +152,7 @@ def time_averaged_update(P: jax.Array, coefficients: jax.Array, basis: jax.Array
     return jnp.einsum("nb,nd->db", weights * basis, along) / jnp.sum(weights, axis=0)[None, :]
 
 
-def pi2_update(theta, eps, basis, activations, state_costs, terminal_costs, control_weight, h, valid=None) -> Pi2Result:
+def pi2_update(theta, eps, basis, activations, state_costs, terminal_costs, control_weight, h, valid=None) -> UpdateInfo:
     """One PI² update (Table 1) over all parameter groups at once.
 
     theta: {group: (D, B)}; eps: {group: (K, N, D, B)}, or (K, D, B) for noise constant over the roll-out;
@@ -128,4 +168,29 @@ def pi2_update(theta, eps, basis, activations, state_costs, terminal_costs, cont
         ok = ok & jnp.asarray(valid, bool)
     P = probabilities(S, h, ok)
     delta = jax.tree.map(lambda c, g, w: time_averaged_update(P, c, g, w), coef, basis, activations)
-    return Pi2Result(delta, P, S, jnp.sum(~ok).astype(jnp.int32))
+    return UpdateInfo(delta, P, S, jnp.sum(~ok).astype(jnp.int32))
+
+
+def update_with_elites(theta, samples, state_costs, terminal_costs, elites: Elites, basis, activations,
+                       control_weight, h) -> EliteUpdate:
+    """The PI² update over K new roll-outs and the E elites of the previous update, and the new elites.
+
+    theta: {group: (D, B)}; samples: {group: (K, [N,] D, B)} theta + eps of the new roll-outs;
+    state_costs: (K, N); terminal_costs: (K,); elites: :class:`Elites` (E may be 0);
+    basis, activations: {group: (N, B)}; control_weight: {group: ()}; h: ().
+    A roll-out with a NaN or inf cost, or an elite slot not yet filled, gets probability 0. The new
+    elites are the E best of the K + E by S(tau_0); those not valid rank last.
+    """
+    n_elite = elites.state_costs.shape[0]
+    all_samples = jax.tree.map(lambda new, old: jnp.concatenate([new, old]), samples, elites.samples)
+    q = jnp.concatenate([state_costs, elites.state_costs])
+    phi = jnp.concatenate([terminal_costs, elites.terminal_costs])
+    finite = jnp.all(jnp.isfinite(q), axis=1) & jnp.isfinite(phi)
+    valid = finite & jnp.concatenate([jnp.ones(state_costs.shape[:1], bool), elites.valid])
+    eps = jax.tree.map(lambda x, th: x - th, all_samples, theta)
+    info = pi2_update(theta, eps, basis, activations, jnp.where(valid[:, None], q, 0.0), jnp.where(valid, phi, 0.0),
+                      control_weight, h, valid)
+    total = jnp.where(valid, info.cost_to_go[:, 0], jnp.inf)
+    _, best = jax.lax.top_k(-total, n_elite)
+    kept = Elites(jax.tree.map(lambda x: x[best], all_samples), q[best], phi[best], valid[best])
+    return EliteUpdate(info.delta, kept, info, valid, finite)

@@ -22,12 +22,12 @@ def save(path, task, theta: dict, evaluation, task_ref: str = "") -> Path:
     from pi2jax import model_source
     from pi2jax.task import start_angles
 
-    spec, hp = task.spec, task.hyper
+    spec, info, hp = task.spec, task.info, task.hyper
     np.savez(
         path,
-        task=spec.name,
-        task_ref=task_ref or spec.name,
-        joint_names=np.array(spec.joint_names),
+        task=info.name,
+        task_ref=task_ref or info.name,
+        joint_names=np.array(info.joint_names),
         dt=spec.dmp.dt,
         control_rate_hz=1.0 / spec.dmp.dt,
         t=np.arange(spec.dmp.n_steps) * spec.dmp.dt,
@@ -40,7 +40,7 @@ def save(path, task, theta: dict, evaluation, task_ref: str = "") -> Path:
         theta_gain=np.asarray(theta["gain"]),
         xi=np.asarray(hp.xi), k_min=np.asarray(hp.k_min), k_max=np.asarray(hp.k_max),
         q0=np.asarray(start_angles(task)), goal=np.asarray(hp.goal),
-        model_sha256=model_source.sha256(spec.model_file),
+        model_sha256=model_source.sha256(info.model_file),
         pi2jax_version=pi2jax.__version__,
     )
     return Path(path)

@@ -16,15 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from pi2jax import cli
 
+PROG = "python -m pi2jax.replay"
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m pi2jax.replay", description=__doc__.splitlines()[0].strip("`"))
+    p = cli.Parser(prog=PROG, description=__doc__.splitlines()[0].strip("`"))
     p.add_argument("--policy", type=Path, required=True, help="a policy.npz written by python -m pi2jax.train")
     p.add_argument("--task", default=None, help="the task (default: the one recorded in the policy)")
     p.add_argument("--render", type=Path, default=None, metavar="FILE.gif",
@@ -55,7 +54,7 @@ def _noise_std(value, n_dofs: int, name: str) -> np.ndarray:
     return std
 
 
-def simulate(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_noise=0.0,
+def simulate_in_c(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_noise=0.0,
              rng=None) -> dict:
     """The PD law of Eq. 20 around mj_step from the task's start state. Arrays (N, D) float64.
     Returns the record {q, qdot, qpos, qvel, sites, torque} with the conventions of pi2jax.rollout.Record,
@@ -70,9 +69,9 @@ def simulate(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_noise=
 
     from pi2jax.model_source import open_model
 
-    spec = task.spec
+    spec, info = task.spec, task.info
     w = spec.wiring
-    m = open_model(spec.model_file)
+    m = open_model(info.model_file)
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = np.asarray(task.data.qpos, float), np.asarray(task.data.qvel, float)
     mujoco.mj_forward(m, d)
@@ -112,14 +111,14 @@ def score(task, rec: dict, plan) -> tuple[float, dict, dict]:
     from pi2jax.iteration import Evaluation
     from pi2jax.rollout import Plan, Record
 
-    spec = task.spec
+    spec, info = task.spec, task.info
     rec = {k: v for k, v in rec.items() if k != "frames"}
     record = Record(**{k: jnp.asarray(v, jnp.float32) for k, v in rec.items()})
     step, terminal = spec.cost_fn(record, plan, task.hyper.cost, spec.dmp.dt)
     components = {k: float(np.sum(np.asarray(v))) for k, v in step.items()} | {k: float(v) for k, v in terminal.items()}
     cost = float(sum(components.values()))
     ev = Evaluation(cost, components, Plan(*(np.asarray(x) for x in plan)), Record(**rec))
-    summary = spec.summary_fn(ev, task.hyper, spec.dmp.dt) if spec.summary_fn is not None else {}
+    summary = info.summary_fn(ev, task.hyper, spec.dmp.dt) if info.summary_fn is not None else {}
     return cost, components, summary
 
 
@@ -144,20 +143,20 @@ def load_checked(path, task_name: str | None = None):
         task = make_task(name)  # an unknown task or module: the same one-line ValueError
     except (ValueError, FileNotFoundError) as err:
         raise ValueError(str(err)) from None
-    spec = task.spec
+    spec, info = task.spec, task.info
     n, d = spec.dmp.n_steps, spec.dmp.n_dofs
-    if spec.name != learned_on:
-        raise ValueError(f"{path} was learned on task {learned_on!r}, not {spec.name!r}")
-    if (list(policy["joint_names"]) != list(spec.joint_names)
+    if info.name != learned_on:
+        raise ValueError(f"{path} was learned on task {learned_on!r}, not {info.name!r}")
+    if (list(policy["joint_names"]) != list(info.joint_names)
             or abs(float(policy["dt"]) - spec.dmp.dt) > 1e-12):
         raise ValueError(f"{path} does not match task {name}: joints or control period differ")
     if policy["q_d"].shape != (n, d):
         shape = policy["q_d"].shape
         raise ValueError(f"{path} has q_d of shape {shape}, task {name} needs {(n, d)}")
-    model_file = spec.model_file
+    model_file = info.model_file
     model_name = (model_source.describe(model_file) if model_source.is_xml_text(model_file)
                   else Path(model_file).name)
-    if str(policy["model_sha256"]) not in ("", model_source.sha256(spec.model_file)):
+    if str(policy["model_sha256"]) not in ("", model_source.sha256(info.model_file)):
         raise ValueError(f"{path} was learned on another version of {model_name} (SHA-256 differs)")
     arrays = [np.asarray(policy[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
     if not all(np.all(np.isfinite(a)) for a in arrays):
@@ -171,16 +170,16 @@ def main(argv=None) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")  # headless; read when mujoco first renders
 
     def error(message):
-        print(f"python -m pi2jax.replay: error: {message}", file=sys.stderr)
-        return 2
+        return cli.error(PROG, message)
 
     from pi2jax import model_source
 
     try:
+        cli.setup_cpu()
         policy, task, arrays = load_checked(args.policy, args.task)
     except ValueError as err:
         return error(str(err))
-    spec = task.spec
+    spec, info = task.spec, task.info
 
     import jax.numpy as jnp
 
@@ -191,17 +190,17 @@ def main(argv=None) -> int:
         if args.render.suffix.lower() != ".gif":
             return error(f"--render writes a GIF; give a file name ending in .gif, not {args.render.name}")
 
-        renderer, why = _renderer(model_source.open_model(spec.model_file))
+        renderer, why = _renderer(model_source.open_model(info.model_file))
         if renderer is None:
             return error(why)
-    rec = simulate(task, *arrays, renderer=renderer)
+    rec = simulate_in_c(task, *arrays, renderer=renderer)
     if renderer is not None:
         from PIL import Image
 
         images = [Image.fromarray(f) for f in rec["frames"]]
         images[0].save(args.render, save_all=True, append_images=images[1:], duration=int(1000 / FPS), loop=0)
     cost, components, summary = score(task, rec, Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
-    print(f"{spec.name}: replayed {args.policy} in MuJoCo C (mj_step, float64), {spec.dmp.n_steps} steps")
+    print(f"{info.name}: replayed {args.policy} in MuJoCo C (mj_step, float64), {spec.dmp.n_steps} steps")
     print("cost " + f"{cost:.6g}  (" + "  ".join(f"{k} {v:.4g}" for k, v in components.items()) + ")")
     if summary:
         print("  ".join(f"{k} {v:.4g}" for k, v in summary.items()))

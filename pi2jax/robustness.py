@@ -2,12 +2,12 @@
 
 A real robot does not run the policy exactly as learned: its schedule starts a little early or late,
 its gains are off by some percent, its joint sensors are noisy. This re-runs the time-indexed q_d,
-qd_d, K_P, K_D of a ``policy.npz`` in MuJoCo's C engine (:func:`pi2jax.replay.simulate`) under such
+qd_d, K_P, K_D of a ``policy.npz`` in MuJoCo's C engine (:func:`pi2jax.replay.simulate_in_c`) under such
 perturbations and reports, per perturbation, how often the task still succeeds (its summary's
 "success") and the median cost, the first row being the unperturbed run.
 
 Time shifts and gain errors act on the arrays before the run (:func:`shift`, :func:`scale_gains`);
-sensor noise acts inside it (``simulate``'s ``q_noise``, ``qdot_noise``). A run is scored with the
+sensor noise acts inside it (``simulate_in_c``'s ``q_noise``, ``qdot_noise``). A run is scored with the
 arrays it ran (a gain error changes the gain cost too).
 """
 
@@ -129,7 +129,7 @@ def perturbed(task, arrays, p: Perturbation) -> tuple[np.ndarray, ...]:
     if p.gain_factor != 1.0:
         joint = None
         if p.gain_joint is not None:
-            names = list(task.spec.joint_names)
+            names = list(task.info.joint_names)
             if p.gain_joint not in names:
                 raise ValueError(f"{p.name}: no joint {p.gain_joint!r}; the task has {names}")
             joint = names.index(p.gain_joint)
@@ -150,7 +150,7 @@ def run_one(task, arrays, p: Perturbation, seed: int = 0) -> dict:
     (trials,)."""
     import jax.numpy as jnp
 
-    from pi2jax.replay import score, simulate
+    from pi2jax.replay import score, simulate_in_c
     from pi2jax.rollout import Plan
 
     if p.trials < 1:
@@ -160,7 +160,7 @@ def run_one(task, arrays, p: Perturbation, seed: int = 0) -> dict:
     costs, success = [], []
     for t in range(p.trials if p.noisy else 1):
         noise = {"q_noise": p.q_noise, "qdot_noise": p.qdot_noise, "rng": trial_rng(seed, t)}
-        rec = simulate(task, *run_arrays, **(noise if p.noisy else {}))
+        rec = simulate_in_c(task, *run_arrays, **(noise if p.noisy else {}))
         cost, _, summary = score(task, rec, plan)
         costs.append(cost)
         success.append(float(summary["success"]) if "success" in summary else None)
@@ -177,7 +177,7 @@ def evaluate(task, arrays, perturbations=None, seed: int = 0, trials: int = TRIA
     one row per perturbation (see :func:`run_one`), the nominal (unperturbed) run first. ``seed``
     picks the sensor noise. Prints nothing."""
     if perturbations is None:
-        perturbations = default_perturbations(task.spec.joint_names, trials)
+        perturbations = default_perturbations(task.info.joint_names, trials)
     arrays = tuple(np.asarray(a, float) for a in arrays)
     shape = (task.spec.dmp.n_steps, task.spec.dmp.n_dofs)
     if len(arrays) != 4 or any(a.shape != shape for a in arrays):
@@ -219,17 +219,19 @@ def jsonable(x, infinity: str | None = None):
     return x
 
 
+PROG = "python -m pi2jax.robustness"
+
+
 def parser():
     """The command line of ``python -m pi2jax.robustness``."""
-    from pi2jax.replay import _Parser
-    from pi2jax.train import _positive_int
+    from pi2jax import cli
 
-    p = _Parser(prog="python -m pi2jax.robustness", description=__doc__.splitlines()[0].strip("`"))
+    p = cli.Parser(prog=PROG, description=__doc__.splitlines()[0].strip("`"))
     p.add_argument("--policy", type=Path, required=True,
                    help="a policy.npz written by python -m pi2jax.train")
-    p.add_argument("--trials", type=_positive_int(1), default=TRIALS,
+    p.add_argument("--trials", type=cli.bounded_int(1), default=TRIALS,
                    help=f"noise seeds per sensor-noise level (default {TRIALS})")
-    p.add_argument("--seed", type=_positive_int(0, 2**32 - 1), default=0,
+    p.add_argument("--seed", type=cli.bounded_int(0, 2**32 - 1), default=0,
                    help="seed of the sensor noise (default 0)")
     p.add_argument("--out", type=Path, default=None, metavar="FILE.json",
                    help="where to write the results (default: robustness.json beside the policy)")
@@ -239,16 +241,17 @@ def parser():
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
 
-    def error(message):
-        print(f"python -m pi2jax.robustness: error: {message}", file=sys.stderr)
-        return 2
-
+    from pi2jax import cli
     from pi2jax.replay import load_checked
+
+    def error(message):
+        return cli.error(PROG, message)
 
     out = args.out if args.out is not None else args.policy.parent / "robustness.json"
     if not out.parent.is_dir():
         return error(f"--out {out}: no directory {out.parent}")
     try:
+        cli.setup_cpu()
         _, task, arrays = load_checked(args.policy)
     except ValueError as err:
         return error(str(err))
@@ -256,10 +259,10 @@ def main(argv=None) -> int:
     rows = evaluate(task, arrays, seed=args.seed, trials=args.trials)
     elapsed = time.perf_counter() - start
     runs = sum(r["trials"] for r in rows)
-    print(f"{task.spec.name}: {args.policy} in MuJoCo C under {len(rows) - 1} perturbations "
+    print(f"{task.info.name}: {args.policy} in MuJoCo C under {len(rows) - 1} perturbations "
           f"({runs} runs, {elapsed:.1f} s)")
     print("\n".join(table(rows)))
-    result = {"task": task.spec.name, "policy": str(args.policy), "seed": args.seed,
+    result = {"task": task.info.name, "policy": str(args.policy), "seed": args.seed,
               "trials": args.trials, "dt": task.spec.dmp.dt, "elapsed_s": elapsed,
               "versions": versions(), "rows": rows}
     try:

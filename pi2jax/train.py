@@ -17,49 +17,30 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pi2jax import _runtime
+from pi2jax import _runtime, cli
 from pi2jax.native_engine import ENGINES
 from pi2jax.tasks import TASKS, factory
 
+PROG = "python -m pi2jax.train"
 OUTPUTS = ("history.csv", "policy.npz", "summary.json", "learning_curve.png")
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def _positive_int(minimum, maximum=None):
-    def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
-        if maximum is not None and value > maximum:
-            raise argparse.ArgumentTypeError(f"must be <= {maximum}, got {value}")
-        return value
-
-    return parse
-
-
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m pi2jax.train", description="Learn a trajectory and gain schedule with PI² (Buchli et al. 2011).")
+    p = cli.Parser(prog=PROG, description="Learn a trajectory and gain schedule with PI² (Buchli et al. 2011).")
     p.add_argument("--task", help=f"one of: {', '.join(sorted(TASKS))}, or module.path:function returning a Task "
                                   "(with --resume: taken from the run)")
-    p.add_argument("--updates", type=_positive_int(1), default=None, help="PI² updates (default 100; with --resume: the run's)")
-    p.add_argument("--rollouts", type=_positive_int(2), default=None, help="new noisy roll-outs per update (default: the task's)")
-    p.add_argument("--elites", type=_positive_int(0), default=None,
+    p.add_argument("--updates", type=cli.bounded_int(1), default=None, help="PI² updates (default 100; with --resume: the run's)")
+    p.add_argument("--rollouts", type=cli.bounded_int(2), default=None, help="new noisy roll-outs per update (default: the task's)")
+    p.add_argument("--elites", type=cli.bounded_int(0), default=None,
                    help="best roll-outs of the previous update reused in each update (default: the task's)")
-    p.add_argument("--seed", type=_positive_int(0, 2**32 - 1), default=None, help="PRNG seed (default 0)")
-    p.add_argument("--seeds", type=_positive_int(1, 4096), default=None,
+    p.add_argument("--seed", type=cli.bounded_int(0, 2**32 - 1), default=None, help="PRNG seed (default 0)")
+    p.add_argument("--seeds", type=cli.bounded_int(1, 4096), default=None,
                    help="train S independent learners, seeds SEED..SEED+S-1, in one compiled function (default 1)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/TASK)")
     p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     p.add_argument("--bound-gain-weights", action="store_true", default=None,
                    help="also clip the gain weights to [K_min, K_max] (the gains always are)")
-    p.add_argument("--checkpoint-every", type=_positive_int(1), default=10,
+    p.add_argument("--checkpoint-every", type=cli.bounded_int(1), default=10,
                    help="write DIR/checkpoint.npz every this many updates (default 10), atomically")
     p.add_argument("--resume", type=Path, default=None, metavar="DIR",
                    help="continue the run in DIR from its checkpoint (same task and settings; --updates may extend it)")
@@ -90,13 +71,12 @@ def _row(update, rollouts, cost, components, n_failed, skipped, wall):
     return row
 
 
-def _snapshot_updates(spec, total):
-    return sorted({u for u in spec.snapshots if u < total} | {0, total})
+def _snapshot_updates(info, total):
+    return sorted({u for u in info.snapshots if u < total} | {0, total})
 
 
 def _error(message: str) -> int:
-    print(f"python -m pi2jax.train: error: {message}", file=sys.stderr)
-    return 2
+    return cli.error(PROG, message)
 
 
 def _resolve(args):
@@ -152,7 +132,7 @@ def _write_history(path, rows):
 def _build_task(settings):
     """The configured task; ValueError (one line) for anything that keeps it from being built."""
     from pi2jax.native_engine import use_engine
-    from pi2jax.tasks import accepts, make_task
+    from pi2jax.tasks import accepts, contract, make_task
 
     name = settings["task"]
     overrides = {k: settings[k] for k in ("n_rollouts", "n_elite") if settings[k] is not None}
@@ -165,6 +145,7 @@ def _build_task(settings):
         raise
     except Exception as err:  # a user's task function failed: say where, in one line
         raise ValueError(f"task {name!r} failed to build: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}") from None
+    task = contract.check(task)  # a user's task built without tasks.build.make: its costs' shapes
     if settings["bound_gain_weights"]:
         task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
     return use_engine(task, settings["engine"])
@@ -173,6 +154,7 @@ def _build_task(settings):
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     try:
+        cli.setup_cpu()
         settings, ck, out = _resolve(args)
     except ValueError as err:
         return _error(str(err))
@@ -184,13 +166,14 @@ def main(argv=None) -> int:
     from pi2jax import checkpoint
     from pi2jax import iteration as it
     from pi2jax import policy
+    from pi2jax.pi2 import Elites
     from pi2jax.sharding import rollout_mesh
 
     try:
         task = _build_task(settings)
     except (ValueError, FileNotFoundError) as err:
         return _error(str(err))
-    spec = task.spec
+    spec, info = task.spec, task.info
     settings |= {"n_rollouts": spec.n_rollouts, "n_elite": spec.n_elite}
     config = {k: settings[k] for k in ("task", "seed", "seeds", "n_rollouts", "n_elite", "bound_gain_weights", "engine", "updates")}
     updates, n_seeds = settings["updates"], settings["seeds"]
@@ -216,10 +199,11 @@ def main(argv=None) -> int:
         skipped = [0] * n_seeds
     else:
         fresh = it.init_seeds(task, n_seeds) if batched else it.init(task)
-        state = it.PI2State(**jax.tree.map(jnp.asarray, ck["state"]))  # its keys are PI2State's fields
+        saved = jax.tree.map(jnp.asarray, ck["state"])
+        state = it.LearnerState(saved["theta"], saved["update"], Elites(**saved["elites"]))
         if jax.tree.structure(state) != jax.tree.structure(fresh) or any(
                 a.shape != b.shape for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(fresh))):
-            return _error(f"the checkpoint in {out} does not fit task {spec.name} as configured")
+            return _error(f"the checkpoint in {out} does not fit task {info.name} as configured")
         key = jnp.asarray(ck["key"])
         per = (lambda x: x) if batched else (lambda x: [x])
         start, n_failed, snapshots = ck["next_call"], per(ck["n_failed"]), per(ck["snapshots"])
@@ -232,7 +216,7 @@ def main(argv=None) -> int:
     devices = f"{mesh.size} devices" if mesh is not None else "1 device" if settings["engine"] == "mjx" else "MuJoCo C engine"
     resumed = "" if ck is None else f", resumed at update {start}"
     learners = f", {n_seeds} seeds ({seeds[0]}-{seeds[-1]})" if batched else ""
-    print(f"{spec.name}: K = {spec.n_rollouts} new + {spec.n_elite} elite roll-outs, N = {spec.dmp.n_steps} steps, "
+    print(f"{info.name}: K = {spec.n_rollouts} new + {spec.n_elite} elite roll-outs, N = {spec.dmp.n_steps} steps, "
           f"{updates} updates{learners}, {settings['engine']} ({devices}){resumed}; compiled in {compile_s:.1f} s"
           f"{' (lowered iteration from the cache)' if step.from_export else ''}", file=sys.stderr)
 
@@ -252,7 +236,7 @@ def main(argv=None) -> int:
     # Call u reports the noiseless roll-out of the policy it starts from (theta after u updates) and
     # makes update u + 1; the last call's update is discarded. A checkpoint before call u holds theta_u.
     t0 = time.perf_counter()
-    wanted = _snapshot_updates(spec, updates)
+    wanted = _snapshot_updates(info, updates)
     final = None
     try:
         for u in range(start, updates + 1):
@@ -312,8 +296,8 @@ def main(argv=None) -> int:
                    "updates_s": round(train_s, 2)}
         if len(r) > 20:
             summary["cost_20_over_initial"] = r[20]["cost"] / r[0]["cost"]
-        if spec.summary_fn is not None:
-            summary |= spec.summary_fn(ev, task.hyper, spec.dmp.dt)
+        if info.summary_fn is not None:
+            summary |= info.summary_fn(ev, task.hyper, spec.dmp.dt)
         (d / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         summaries.append(summary)
     if not args.no_plots:
@@ -354,20 +338,20 @@ def _write_all_figures(out, dirs, task, rows, snapshots, seeds):
 
     n = min(len(r) for r in rows)
     costs = np.array([[row["cost"] for row in r[:n]] for r in rows])
-    plots.learning_curve_seeds(np.arange(n), costs, out / "learning_curve.png", title=task.spec.name, seeds=seeds)
+    plots.learning_curve_seeds(np.arange(n), costs, out / "learning_curve.png", title=task.info.name, seeds=seeds)
     for d, r, snaps in zip(dirs, rows, snapshots):
         _write_figures(d, task, r, snaps)
 
 
 def _write_figures(out, task, rows, snapshots):
     """One learner's figures in ``out``: the learning curve of its history rows and, per
-    ``spec.figures``, the figures of its snapshots {update: :func:`_snapshot`}."""
+    ``info.figures``, the figures of its snapshots {update: :func:`_snapshot`}."""
     from pi2jax import plots
 
-    spec, c, dt = task.spec, task.hyper.cost, task.spec.dmp.dt
+    spec, info, c, dt = task.spec, task.info, task.hyper.cost, task.spec.dmp.dt
     history = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    plots.learning_curve(history, out / "learning_curve.png", components=spec.components,
-                         title=spec.name, success=_success_column(spec, history))
+    plots.learning_curve(history, out / "learning_curve.png", components=info.components,
+                         title=info.name, success=_success_column(info, history))
     t = np.arange(spec.dmp.n_steps) * dt
     ups = sorted(snapshots)
     styles = _snapshot_styles(ups)
@@ -377,23 +361,23 @@ def _write_figures(out, task, rows, snapshots):
     angles = _object_angles(obj, snapshots) if obj else {}
     onsets = _onset_marks(obj, angles, styles, dt) if obj else []
     marks = _via_marks(c, dt) + onsets
-    if "trajectories" in spec.figures:
-        plots.trajectories(t, snaps, out / "trajectories.png", joint_names=spec.joint_names,
-                           via_points=_via_points(c, dt), title=spec.name, marks=marks,
+    if "trajectories" in info.figures:
+        plots.trajectories(t, snaps, out / "trajectories.png", joint_names=info.joint_names,
+                           via_points=_via_points(c, dt), title=info.name, marks=marks,
                            limits=_joint_limits(task))
-    if "gain_schedules" in spec.figures:
-        plots.gain_schedules(t, snaps, out / "gain_schedules.png", joint_names=spec.joint_names,
-                             title=spec.name, marks=marks)
-    if "end_effector_paths" in spec.figures:
+    if "gain_schedules" in info.figures:
+        plots.gain_schedules(t, snaps, out / "gain_schedules.png", joint_names=info.joint_names,
+                             title=info.name, marks=marks)
+    if "end_effector_paths" in info.figures:
         paths = [(f"update {u}", snapshots[u]["sites"][:, 0], styles[u]) for u in ups]
         via_point = np.asarray(c["via_point"]) if "via_point" in c else None
         plots.end_effector_paths(paths, out / "end_effector_paths.png", via_point=via_point,
-                                 title=spec.name)
-    if "object_angle" in spec.figures and angles:
+                                 title=info.name)
+    if "object_angle" in info.figures and angles:
         curves = [(f"update {u}", angles[u], styles[u]) for u in sorted(angles)]
         plots.object_angle(t, curves, out / "object_angle.png", threshold=obj.threshold,
                            threshold_label=obj.threshold_label, ylabel=obj.ylabel, marks=onsets,
-                           title=spec.name)
+                           title=info.name)
 
 
 def _snapshot_styles(ups) -> dict:
@@ -403,10 +387,10 @@ def _snapshot_styles(ups) -> dict:
     return {ups[0]: "thin", **middle, ups[-1]: "thick"}
 
 
-def _success_column(spec, history) -> str | None:
+def _success_column(info, history) -> str | None:
     """The history column of a task's terminal success term ("cost_switch", "cost_door": zero,
     or at most 1e-6, when the task is achieved), or None."""
-    return next((f"cost_{n}" for n in spec.components
+    return next((f"cost_{n}" for n in info.components
                  if n in SUCCESS_TERMS and f"cost_{n}" in history), None)
 
 

@@ -1,13 +1,12 @@
-"""Shared fixtures. The persistent compilation cache makes the suite's second run much faster."""
+"""Shared fixtures. The suite runs with the CLI's CPU settings (two JAX CPU devices on any machine, for
+the sharding tests) and the persistent compilation cache, which makes its second run much faster."""
 
 import os
 
-os.environ.setdefault("JAX_NUM_CPU_DEVICES", "2")  # the sharding tests need 2 devices on any machine
+import pi2jax
 
-import pi2jax  # noqa: F401  (sets XLA flags before JAX initialises)
-from pi2jax import _runtime
-
-_runtime.enable_compilation_cache(os.environ.get("PI2JAX_CACHE_DIR"))
+pi2jax.configure_cpu(devices=2)  # before JAX starts; an XLA_FLAGS or JAX_NUM_CPU_DEVICES you set wins
+pi2jax.enable_compilation_cache(os.environ.get("PI2JAX_CACHE_DIR"))
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

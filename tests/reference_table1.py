@@ -55,7 +55,7 @@ def projection_matrix(g, r):
     return numerator / denominator
 
 
-def reference_n_invalid(state_costs, terminal_costs, valid=None):
+def reference_n_excluded(state_costs, terminal_costs, valid=None):
     """Number of roll-outs that are not valid or have any non-finite cost."""
     q = np.asarray(state_costs, dtype=np.float64)
     phi = np.asarray(terminal_costs, dtype=np.float64)

@@ -55,21 +55,21 @@ def test_new_numbers_do_not_recompile(phantom_task):
 def test_elites_are_the_best_rollouts_and_are_reused():
     task = make_task("phantom_viapoint", n_rollouts=3, n_elite=2)
     state = it.init(task)
-    assert not np.any(np.asarray(state.elite_valid))
+    assert not np.any(np.asarray(state.elites.valid))
     state1, m1 = it.jit_iteration(task, state, jax.random.PRNGKey(0))
-    assert np.all(np.asarray(state1.elite_valid))
+    assert np.all(np.asarray(state1.elites.valid))
     costs = np.asarray(m1.rollout_costs)  # (K,) = 3 new + 2 (invalid) old elites
     assert costs.shape == (5,)
     best = np.sort(costs[:3])[:2]
-    elite_totals = np.asarray(state1.elite_state_costs).sum(axis=1) + np.asarray(state1.elite_terminal_costs)
+    elite_totals = np.asarray(state1.elites.state_costs).sum(axis=1) + np.asarray(state1.elites.terminal_costs)
     np.testing.assert_allclose(np.sort(elite_totals), best, rtol=1e-4)
     state2, m2 = it.jit_iteration(task, state1, jax.random.PRNGKey(1))
     # the elites enter the second update with their old costs (control cost is zero here)
     np.testing.assert_allclose(np.sort(np.asarray(m2.rollout_costs)[3:]), best, rtol=1e-4)
     # their samples are absolute (theta_old + eps_old): re-expressed against the new theta they are
     # the same roll-outs, so their re-simulated cost equals the stored one
-    sample = {g: state1.elite_samples[g][0] for g in ("traj", "gain")}
-    stored = float(np.asarray(state1.elite_state_costs)[0].sum() + np.asarray(state1.elite_terminal_costs)[0])
+    sample = {g: state1.elites.samples[g][0] for g in ("traj", "gain")}
+    stored = float(np.asarray(state1.elites.state_costs)[0].sum() + np.asarray(state1.elites.terminal_costs)[0])
     np.testing.assert_allclose(float(it.jit_evaluate(task, sample).cost), stored, rtol=1e-4)
     assert not np.allclose(np.asarray(state1.theta["traj"]), np.asarray(state.theta["traj"]))
 
@@ -114,7 +114,7 @@ def test_vmap_over_seeds_equals_loop(phantom_task):
         assert not np.allclose(np.asarray(batched_state.theta["traj"][0]), np.asarray(batched_state.theta["traj"][1]), atol=1e-1)
 
 
-@pytest.mark.slow  # the same through training.train on a smaller task: tests/test_library_api.py
+@pytest.mark.slow  # the same through learning.learn on a smaller task: tests/test_library_api.py
 def test_scan_over_updates_equals_python_loop(phantom_task):
     keys = jax.random.split(jax.random.PRNGKey(4), 3)
     state0 = it.init(phantom_task)
@@ -149,7 +149,7 @@ def test_per_step_noise_runs_and_learns():
     task = make_task("phantom_viapoint", noise_per_step=True, n_elite=1)
     initial = float(it.jit_evaluate(task, task.theta0).cost)
     state, _, costs = run(task, 4)
-    assert state.elite_samples["traj"].shape == (1, 1000, 3, 10)
+    assert state.elites.samples["traj"].shape == (1, 1000, 3, 10)
     assert costs[-1] < initial and np.all(np.isfinite(costs))
 
 

@@ -1,4 +1,4 @@
-"""pi2jax inside larger JAX programs: ask/tell, lax.scan over updates, vmap over seeds, sharded seeds, gradients."""
+"""pi2jax inside larger JAX programs: the ask/tell optimizer, lax.scan over updates, vmap over seeds, sharded seeds, gradients."""
 
 import os
 import subprocess
@@ -10,8 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import ask_tell, dmp, training
+from pi2jax import dmp, learning, optimizer
 from pi2jax import iteration as it
+from pi2jax.pi2 import Elites
 from pi2jax.sharding import rollout_mesh
 from pi2jax.tasks import make_task
 
@@ -37,55 +38,112 @@ def toy_problem(n=60, b=6):
     return g, jnp.asarray(basis.w, jnp.float32), costs
 
 
-def test_ask_tell_learns_a_policy_that_is_not_a_robot():
+def test_the_optimizer_learns_a_policy_that_is_not_a_robot():
     g, w, costs = toy_problem()
-    state = ask_tell.init({"w": jnp.zeros((1, 6))}, n_steps=60, sigma2={"w": 0.5}, gamma=0.97, n_elite=2)
+    opt = optimizer.pi2(g, w, n_rollouts=6, n_elite=2)
+    params = opt.default_params._replace(sigma2=jnp.float32(0.5), gamma=jnp.float32(0.97))
+    state = opt.init({"w": jnp.zeros((1, 6))})
 
     @jax.jit
-    def one(state, key):
-        samples = ask_tell.ask(state, key, n_rollouts=6)
+    def one(state, params, key):
+        samples, state = opt.ask(key, state, params)
         q, phi = costs(samples["w"])
-        state, result = ask_tell.tell(state, samples, q, phi, {"w": g}, {"w": w})
-        return state, result
+        return opt.tell(samples, q, state, params, terminal_costs=phi)
 
     def total(theta):
         q, phi = costs(theta["w"][None])
         return float(jnp.sum(q) + phi[0])
 
-    before = total(state.theta)
+    before = total(state.mean)
     for key in jax.random.split(jax.random.PRNGKey(0), 60):
-        state, result = one(state, key)
-    assert result.probabilities.shape == (8, 60)
-    np.testing.assert_allclose(np.asarray(result.probabilities.sum(0)), 1.0, rtol=1e-5)
-    assert total(state.theta) < 0.05 * before
-    assert int(state.update) == 60 and bool(state.elite_valid.all())
+        state, metrics = one(state, params, key)
+    assert metrics.probabilities.shape == (8, 60)
+    np.testing.assert_allclose(np.asarray(metrics.probabilities.sum(0)), 1.0, rtol=1e-5)
+    assert total(state.mean) < 0.05 * before
+    assert int(state.update) == 60 and bool(state.elites.valid.all())
+    assert isinstance(state.elites, Elites) and isinstance(it.init(make_task("phantom_viapoint")).elites, Elites)
+    # best so far: the lowest total cost any roll-out had, and that roll-out's parameters
+    assert float(state.best_cost) <= float(np.nanmin(np.asarray(metrics.costs)))
+    q, phi = costs(state.best_sample["w"][None])
+    assert abs(float(jnp.sum(q) + phi[0]) - float(state.best_cost)) < 1e-4
+    one(state, params._replace(sigma2=jnp.float32(0.1)), key)  # a new value, not a new shape
     assert one._cache_size() == 1
 
 
-def test_ask_tell_on_the_tasks_rollouts_is_the_iteration(dwell):
-    """tell() fed the roll-outs that iteration() simulates gives iteration's theta and elites."""
+def test_the_optimizer_takes_any_pytree_and_per_step_noise():
+    """theta as a nested pytree of (B,) and (D, B) leaves gives the update of the same numbers as
+    one (D, B) array; per-step noise gives samples (K, N, ...)."""
+    g, w, _ = toy_problem()
+    opt = optimizer.pi2(g, w, n_rollouts=4)
+    params = opt.default_params._replace(sigma2=0.3)
+    key = jax.random.PRNGKey(3)
+    flat = jnp.arange(18, dtype=jnp.float32).reshape(3, 6) / 10
+    tree = {"a": flat[0], "b": (flat[1:],)}
+    s_flat, st_flat = opt.ask(key, opt.init(flat), params)
+    s_tree, st_tree = opt.ask(key, opt.init(tree), params)
+    costs = jnp.linspace(0, 1, 4 * 60).reshape(4, 60)
+    new_flat, _ = opt.tell(s_flat, costs, st_flat, params)
+    # the same noise, arranged as the tree
+    same = {"a": s_flat[:, 0], "b": (s_flat[:, 1:],)}
+    new_tree, _ = opt.tell(same, costs, st_tree, params)
+    np.testing.assert_allclose(np.asarray(new_tree.mean["a"]), np.asarray(new_flat.mean[0]), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(new_tree.mean["b"][0]), np.asarray(new_flat.mean[1:]), rtol=1e-6)
+    assert jax.tree.map(jnp.shape, s_tree) == {"a": (4, 6), "b": ((4, 2, 6),)}
+    per_step = optimizer.pi2(g, w, n_rollouts=4, noise_per_step=True)
+    samples, state = per_step.ask(key, per_step.init(tree), params)
+    assert jax.tree.map(jnp.shape, samples) == {"a": (4, 60, 6), "b": ((4, 60, 2, 6),)}
+    state, metrics = per_step.tell(samples, costs, state, params)
+    assert np.all(np.isfinite(np.asarray(state.mean["a"]))) and metrics.cost_to_go.shape == (4, 60)
+
+
+def test_the_optimizer_says_what_is_wrong_with_its_inputs():
+    g, w, _ = toy_problem()
+    opt = optimizer.pi2(g, w, n_rollouts=4)
+    params = opt.default_params
+    state = opt.init({"w": jnp.zeros(6)})
+    samples, state = opt.ask(jax.random.PRNGKey(0), state, params)
+    cases = [
+        (lambda: opt.tell(samples, jnp.zeros(4), state, params), r"costs has shape \(4,\), expected \(K, N\) = \(4, 60\).*per-episode"),
+        (lambda: opt.tell(samples, jnp.zeros((3, 60)), state, params), r"expected \(K, N\) = \(4, 60\)"),
+        (lambda: opt.tell(samples, jnp.zeros((4, 60)), state, params, terminal_costs=jnp.zeros((4, 1))),
+         r"terminal_costs has shape \(4, 1\), expected \(K,\) = \(4,\)"),
+        (lambda: opt.tell({"w": samples["w"][:2]}, jnp.zeros((4, 60)), state, params), r"samples\['w'\] has shape \(2, 6\), expected \(4, 6\)"),
+        (lambda: opt.init({"w": jnp.zeros(5)}), r"theta\['w'\] has B = 5 basis weights, its basis is \(60, 6\)"),
+        (lambda: opt.init({"w": jnp.zeros((1, 2, 6))}), r"theta\['w'\] must be \(B,\) or \(D, B\)"),
+        (lambda: optimizer.pi2(g, n_rollouts=1), "n_rollouts must be an integer >= 2"),
+        (lambda: optimizer.pi2(g, n_rollouts=4, n_elite=5), r"n_elite must be an integer in \[0, n_rollouts = 4\]"),
+        (lambda: opt.ask(jax.random.PRNGKey(0), state, params._replace(sigma2={"v": 1.0})), "sigma2 must be one value or a pytree like theta"),
+    ]
+    for call, message in cases:
+        with pytest.raises(ValueError, match=message) as err:
+            call()
+        assert "\n" not in str(err.value)
+
+
+def test_the_optimizer_on_the_tasks_rollouts_is_the_iteration(dwell):
+    """tell() fed the roll-outs that iteration() simulates gives iteration's theta and elites: one core."""
     state = it.init(dwell)
     key = jax.random.PRNGKey(7)
     new, _ = it.jit_iteration(dwell, state, key)
     rows = it.rollout_samples(dwell, state, key)
     k = dwell.spec.n_rollouts
     samples = {g: v[:k] for g, v in rows.items()}
-    _, _, step, terminal = jax.vmap(it.simulate, in_axes=(None, 0))(dwell, samples)
+    _, _, step, terminal = jax.vmap(it.roll_out, in_axes=(None, 0))(dwell, samples)
     q, phi = sum(step.values()), sum(terminal.values())
     spec = dwell.spec
     basis, activations = it.policy_basis(dwell)
-    at = ask_tell.init(state.theta, spec.dmp.n_steps, sigma2=dwell.hyper.sigma2, gamma=dwell.hyper.gamma,
-                       h=dwell.hyper.h, n_elite=spec.n_elite)
-    told, result = jax.jit(ask_tell.tell)(at, samples, q, phi, basis, activations)
+    opt = optimizer.pi2(basis, activations, n_rollouts=k, n_elite=spec.n_elite)
+    params = optimizer.PI2Params(dwell.hyper.sigma2, dwell.hyper.gamma, dwell.hyper.h, dwell.hyper.control_weight)
+    told, metrics = jax.jit(opt.tell)(samples, q, opt.init(state.theta), params, phi)
     for g in ("traj", "gain"):
-        np.testing.assert_allclose(np.asarray(told.theta[g]), np.asarray(new.theta[g]), rtol=1e-5, atol=1e-5)
-        np.testing.assert_allclose(np.asarray(told.elite_samples[g]), np.asarray(new.elite_samples[g]), rtol=1e-5, atol=1e-5)
-    assert result.probabilities.shape == (spec.n_total, spec.dmp.n_steps)
+        np.testing.assert_allclose(np.asarray(told.mean[g]), np.asarray(new.theta[g]), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(np.asarray(told.elites.samples[g]), np.asarray(new.elites.samples[g]), rtol=1e-5, atol=1e-5)
+    assert metrics.probabilities.shape == (spec.n_total, spec.dmp.n_steps)
 
 
 def test_scan_over_updates_is_the_clis_loop(dwell):
-    """training.train (one lax.scan) equals a Python loop of jit_iteration with the CLI's key splitting."""
-    state, key, history = training.jit_train(dwell, it.init(dwell), jax.random.PRNGKey(1), 4)
+    """learning.learn (one lax.scan) equals a Python loop of jit_iteration with the CLI's key splitting."""
+    state, key, history = learning.jit_learn(dwell, it.init(dwell), jax.random.PRNGKey(1), 4)
     loop_state, loop_key, costs = it.init(dwell), jax.random.PRNGKey(1), []
     for _ in range(4):
         loop_key, sub = jax.random.split(loop_key)
@@ -99,10 +157,10 @@ def test_scan_over_updates_is_the_clis_loop(dwell):
 
 
 def test_vmap_over_seeds_is_one_function_equal_to_single_runs(dwell):
-    states, _, histories = training.train_seeds(dwell, it.init_seeds(dwell, 3), it.seed_keys(10, 3), 3)
+    states, _, histories = learning.learn_seeds(dwell, it.init_seeds(dwell, 3), it.seed_keys(10, 3), 3)
     assert histories.cost.shape == (3, 3) and states.theta["traj"].shape == (3, *dwell.theta0["traj"].shape)
     for s in range(3):
-        single, _, h = training.jit_train(dwell, it.init(dwell), jax.random.PRNGKey(10 + s), 3)
+        single, _, h = learning.jit_learn(dwell, it.init(dwell), jax.random.PRNGKey(10 + s), 3)
         np.testing.assert_allclose(np.asarray(histories.cost[s]), np.asarray(h.cost), rtol=1e-4)
         np.testing.assert_allclose(np.asarray(states.theta["traj"][s]), np.asarray(single.theta["traj"]), rtol=1e-4, atol=1e-3)
     assert len({float(c) for c in histories.cost[:, -1]}) == 3
@@ -153,3 +211,30 @@ def test_the_example_runs(tmp_path):
     diff = float(lines["replay"].split("(")[1].split(" %")[0])
     assert abs(diff) <= 10.0, r.stdout
     assert (tmp_path / "policy.npz").is_file()
+
+
+def test_display_fields_never_recompile(dwell):
+    """Changing only a task's info (name, components, joint names, model file, summary, snapshots,
+    figures) reuses the compiled iteration, keeps the exported fingerprint, and survives tree maps;
+    a change of the static spec does recompile."""
+    from pi2jax import exported
+
+    state, key = it.init(dwell), jax.random.PRNGKey(0)
+    it.jit_iteration(dwell, state, key)
+    compiled = it.jit_iteration._cache_size()
+    changes = dict(name="renamed", components=("dwell", "gain", "acc", "rest")[::-1], joint_names=("a", "b"),
+                   model_file="elsewhere.xml", summary_fn=lambda ev, hp, dt: {}, snapshots=(1, 2), figures=())
+    for field, value in changes.items():
+        other = dwell.replace_info(**{field: value})
+        it.jit_iteration(other, state, key)
+        assert it.jit_iteration._cache_size() == compiled, field
+        assert exported.fingerprint(other, (state, key), ("cpu",)) == exported.fingerprint(dwell, (state, key), ("cpu",))
+    moved = jax.tree.map(lambda x: x, dwell.replace_info(name="renamed"))
+    assert moved.info.name == "renamed" and moved.spec == dwell.spec
+
+    probe = jax.jit(lambda task: task.hyper.h * 2)
+    probe(dwell)
+    probe(dwell.replace_info(figures=(), name="x"))
+    assert probe._cache_size() == 1
+    probe(dwell.replace(spec=dwell.spec.replace(bound_gain_weights=True)))
+    assert probe._cache_size() == 2

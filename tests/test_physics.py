@@ -39,7 +39,7 @@ def test_the_unrolled_cholesky_is_scoped_to_the_block():
 
 def _at_limit(task, joint: int, beyond: float):
     """The task's start data with controlled joint ``joint`` ``beyond`` rad past its upper limit."""
-    m = mujoco.MjModel.from_xml_path(task.spec.model_file)
+    m = mujoco.MjModel.from_xml_path(task.info.model_file)
     j = int(m.dof_jntid[task.spec.wiring.dof_idx[joint]])
     qpos = task.data.qpos.at[task.spec.wiring.qpos_idx[joint]].set(float(m.jnt_range[j, 1]) + beyond)
     return task.data.replace(qpos=qpos, qvel=task.data.qvel.at[task.spec.wiring.dof_idx[joint]].set(1.0))
@@ -108,7 +108,7 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
     the distance from C is MJX's own, not the speed changes'."""
     task = make_task(name, n_rollouts=5)  # every task's elites fit in 5
     rows = it.rollout_samples(task, it.init(task), jax.random.PRNGKey(3))
-    batch = jax.vmap(it.simulate, in_axes=(None, 0))
+    batch = jax.vmap(it.roll_out, in_axes=(None, 0))
     mesh = rollout_mesh(6)
     if mesh is not None:
         batch = shard_rollouts(batch, mesh)

@@ -73,7 +73,7 @@ def test_non_finite_rollouts_get_zero_probability_and_are_counted(bad):
     x["state_costs"] = x["state_costs"].at[1, 10].set(bad)
     x["terminal_costs"] = x["terminal_costs"].at[2].set(bad)
     r = pi2_update(**x)
-    assert int(r.n_invalid) == 2
+    assert int(r.n_excluded) == 2
     P = np.asarray(r.probabilities)
     assert np.all(P[2] == 0) and np.all(P[1] == 0)  # a NaN at step 10 rules roll-out 1 out at every step
     np.testing.assert_allclose(P.sum(axis=0), 1.0, rtol=1e-5)
@@ -91,7 +91,7 @@ def test_non_finite_rollouts_get_zero_probability_and_are_counted(bad):
 def test_all_rollouts_invalid_gives_zero_update():
     x = inputs()
     r = pi2_update(**x, valid=jnp.zeros((K,), bool))
-    assert int(r.n_invalid) == K
+    assert int(r.n_excluded) == K
     assert all(np.all(np.asarray(d) == 0) for d in r.delta.values())
 
 

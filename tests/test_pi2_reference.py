@@ -23,7 +23,7 @@ for _p in (str(_ROOT), str(_TESTS)):
 
 from reference_table1 import (  # noqa: E402
     projection_matrix,
-    reference_n_invalid,
+    reference_n_excluded,
     reference_pi2,
 )
 
@@ -283,7 +283,7 @@ def test_reference_invalid_and_nonfinite_rules():
     assert np.all(P[1] == 0.0)                  # NaN at step 15 -> S NaN for i <= 15: out at every step
     assert np.all(np.isnan(S[1, :16])) and np.all(np.isfinite(S[1, 16:]))
     np.testing.assert_allclose(P.sum(axis=0), 1.0, rtol=1e-14)
-    assert reference_n_invalid(c["state_costs"], c["terminal_costs"],
+    assert reference_n_excluded(c["state_costs"], c["terminal_costs"],
                                c["valid"]) == 2
 
     out = reference_pi2(**SPECIAL_CASES["all_invalid"])
@@ -382,9 +382,9 @@ def _run_and_compare(pi2_update, case, label):
         np.testing.assert_allclose(d, d_ref, rtol=RTOL, atol=1e-13 * scale,
                                    err_msg=f"{label}: delta[{grp}]")
 
-    n_ref = reference_n_invalid(case["state_costs"], case["terminal_costs"],
+    n_ref = reference_n_excluded(case["state_costs"], case["terminal_costs"],
                                 case["valid"])
-    assert int(np.asarray(res.n_invalid)) == n_ref, f"{label}: n_invalid"
+    assert int(np.asarray(res.n_excluded)) == n_ref, f"{label}: n_excluded"
     return ref, res
 
 

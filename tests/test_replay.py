@@ -48,7 +48,7 @@ def test_replay_follows_the_numpy_pd_reference(phantom_task):
 
     ev = jax.device_get(it.jit_evaluate(phantom_task, phantom_task.theta0))
     plan = [np.asarray(x, float) for x in ev.plan]
-    rec = replay.simulate(phantom_task, *plan)
+    rec = replay.simulate_in_c(phantom_task, *plan)
     np.testing.assert_allclose(rec["q"], np.asarray(ev.record.q), atol=5e-4)
     pd = -plan[2] * (rec["q"] - plan[0]) - plan[3] * (rec["qdot"] - plan[1])
     lim = np.asarray(phantom_task.hyper.tau_limit)

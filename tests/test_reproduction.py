@@ -95,7 +95,7 @@ def test_the_committed_seed_0_policy_succeeds_in_mujoco_c_as_in_mjx(task):
 
     d = ROOT / "docs" / task
     _, t, arrays = replay.load_checked(d / "policy.npz")
-    cost, _, summary = replay.score(t, replay.simulate(t, *arrays),
+    cost, _, summary = replay.score(t, replay.simulate_in_c(t, *arrays),
                                     Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
     mjx = json.loads((d / "summary.json").read_text())
     assert summary["success"] == mjx["success"] == 1.0

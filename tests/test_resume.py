@@ -88,7 +88,7 @@ def test_checkpoints_are_written_atomically_and_round_trip(tmp_path):
     assert ck["next_call"] == 5 and ck["n_failed"] == 1 and ck["rows"] == [{"update": 0, "cost": 1.5}]
     assert ck["config"] == {"task": "x"} and list(ck["key"]) == [1, 2]
     np.testing.assert_array_equal(ck["state"]["theta"]["traj"], state.theta["traj"])
-    assert ck["state"]["elite_valid"].dtype == bool
+    assert ck["state"]["elites"]["valid"].dtype == bool
     np.testing.assert_array_equal(ck["snapshots"][0]["sites"], snaps[0]["sites"])
     (tmp_path / "checkpoint.npz").write_bytes(b"garbage")
     with pytest.raises(ValueError, match="cannot read"):

@@ -19,13 +19,13 @@ def run(*args):
 
 
 def _simulate_before(task, q_d, qd_d, kp, kd) -> dict:
-    """replay.simulate as it was before the noise options (no renderer): the reference."""
+    """replay.simulate_in_c as it was before the noise options (no renderer): the reference."""
     import mujoco
 
     from pi2jax.model_source import open_model
 
     w = task.spec.wiring
-    m = open_model(task.spec.model_file)
+    m = open_model(task.info.model_file)
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = np.asarray(task.data.qpos, float), np.asarray(task.data.qvel, float)
     mujoco.mj_forward(m, d)
@@ -76,8 +76,8 @@ def _assert_same(a: dict, b: dict):
 
 def test_simulate_defaults_are_bit_identical_to_before(phantom_task, initial_arrays):
     before = _simulate_before(phantom_task, *initial_arrays)
-    _assert_same(replay.simulate(phantom_task, *initial_arrays), before)
-    zero = replay.simulate(phantom_task, *initial_arrays, q_noise=0.0, qdot_noise=np.zeros(3),
+    _assert_same(replay.simulate_in_c(phantom_task, *initial_arrays), before)
+    zero = replay.simulate_in_c(phantom_task, *initial_arrays, q_noise=0.0, qdot_noise=np.zeros(3),
                            rng=np.random.default_rng(5))
     _assert_same(zero, before)
 
@@ -85,9 +85,9 @@ def test_simulate_defaults_are_bit_identical_to_before(phantom_task, initial_arr
 def test_sensor_noise_is_reproducible_and_reaches_the_torque_only(phantom_task, initial_arrays):
     def noisy(seed, **std):
         rng = np.random.default_rng(seed)
-        return replay.simulate(phantom_task, *initial_arrays, rng=rng, **std)
+        return replay.simulate_in_c(phantom_task, *initial_arrays, rng=rng, **std)
 
-    clean = replay.simulate(phantom_task, *initial_arrays)
+    clean = replay.simulate_in_c(phantom_task, *initial_arrays)
     a, b, c = noisy(1, q_noise=0.001), noisy(1, q_noise=0.001), noisy(2, q_noise=0.001)
     _assert_same(a, b)
     assert not np.array_equal(a["torque"], c["torque"])
@@ -103,7 +103,7 @@ def test_sensor_noise_is_reproducible_and_reaches_the_torque_only(phantom_task, 
     assert free.mean() > 0.5 and np.isclose(np.std(reading_error), 0.05, rtol=0.1)
     assert abs(np.mean(reading_error)) < 0.01
     with pytest.raises(ValueError, match="q_noise must be finite and >= 0"):
-        replay.simulate(phantom_task, *initial_arrays, q_noise=-1.0)
+        replay.simulate_in_c(phantom_task, *initial_arrays, q_noise=-1.0)
 
 
 def test_shift_delays_and_advances_with_edge_padding():
@@ -147,7 +147,7 @@ def test_default_set_and_evaluate_rows(phantom_task, initial_arrays):
 
     from pi2jax.rollout import Plan
 
-    ps = rb.default_perturbations(phantom_task.spec.joint_names, trials=2)
+    ps = rb.default_perturbations(phantom_task.info.joint_names, trials=2)
     names = [p.name for p in ps]
     assert names[:4] == ["shift -20 ms", "shift -10 ms", "shift +10 ms", "shift +20 ms"]
     assert {"gains -10%", "gains +10%", "gain EB -10%"} <= set(names)
@@ -160,7 +160,7 @@ def test_default_set_and_evaluate_rows(phantom_task, initial_arrays):
         assert r["successes"] in range(r["trials"] + 1)
         assert r["median_cost"] == np.median(r["costs"]) and np.isfinite(r["median_cost"])
     plan = Plan(*(jnp.asarray(a, jnp.float32) for a in initial_arrays))
-    clean = replay.simulate(phantom_task, *initial_arrays)
+    clean = replay.simulate_in_c(phantom_task, *initial_arrays)
     nominal_cost = replay.score(phantom_task, clean, plan)[0]
     assert np.isclose(rows[0]["median_cost"], nominal_cost, rtol=1e-6)
     assert len(set(rows[2]["costs"])) == 2  # two noise seeds, two different runs

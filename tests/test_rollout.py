@@ -12,7 +12,7 @@ from pi2jax.tasks import mjcf
 
 def c_replay(task, torques):
     """Apply recorded torques step by step with mj_step; return qpos (N, nq) and ee positions (N, 3)."""
-    m = mujoco.MjModel.from_xml_path(task.spec.model_file)
+    m = mujoco.MjModel.from_xml_path(task.info.model_file)
     d = mujoco.MjData(m)
     w = task.spec.wiring
     d.qpos[:] = np.asarray(task.data.qpos, float)
@@ -28,7 +28,7 @@ def c_replay(task, torques):
 
 def c_pd_loop(task, plan):
     """The PD law of Eq. 20 in NumPy, closed around mj_step: an implementation independent of JAX."""
-    m = mujoco.MjModel.from_xml_path(task.spec.model_file)
+    m = mujoco.MjModel.from_xml_path(task.info.model_file)
     d = mujoco.MjData(m)
     w = task.spec.wiring
     lim = np.asarray(task.hyper.tau_limit, float)
@@ -120,7 +120,7 @@ def test_door_mjx_matches_numpy_pd_loop_with_mj_step():
     theta = {"traj": task.theta0["traj"], "gain": task.theta0["gain"] * 10.0}  # the model's default gains
     ev = jax.device_get(it.jit_evaluate(task, theta))
     plan = jax.tree.map(lambda x: np.asarray(x, float), ev.plan)
-    m = mujoco.MjModel.from_xml_path(task.spec.model_file)
+    m = mujoco.MjModel.from_xml_path(task.info.model_file)
     d = mujoco.MjData(m)
     w = task.spec.wiring
     lim = np.asarray(task.hyper.tau_limit, float)

@@ -52,7 +52,7 @@ def test_compiled_iteration_takes_back_its_own_state_with_elites():
     for _ in range(3):
         key, sub = jax.random.split(key)
         state, metrics = step(state, sub)
-    assert int(state.update) == 3 and np.all(np.asarray(state.elite_valid))
+    assert int(state.update) == 3 and np.all(np.asarray(state.elites.valid))
     assert step._jit._cache_size() == 1  # the first (uncommitted) state and the returned ones: one compilation
 
 

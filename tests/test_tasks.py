@@ -11,13 +11,13 @@ from pi2jax.tasks import TASKS, make_task
 @pytest.mark.parametrize("name", sorted(TASKS))
 def test_task_builds_and_its_initial_cost_is_the_sum_of_its_components(name):
     task = make_task(name)
-    spec = task.spec
+    spec, info = task.spec, task.info
     assert spec.n_total >= 2
     assert task.theta0["traj"].shape == (spec.dmp.n_dofs, spec.dmp.n_basis)
     assert task.theta0["gain"].shape == (spec.dmp.n_dofs, spec.n_basis_gain)
     ev = jax.device_get(it.jit_evaluate(task, task.theta0))
     assert np.isfinite(ev.cost)
-    assert set(ev.components) == set(spec.components)
+    assert set(ev.components) == set(info.components)
     np.testing.assert_allclose(float(ev.cost), sum(float(v) for v in ev.components.values()), rtol=1e-5)
     # the initial gains are inside the bounds
     kp = np.asarray(ev.plan.kp)

@@ -17,7 +17,7 @@ def test_numpy_loop_and_c_floor_run_the_same_rollouts_as_mjx(phantom_task):
     assert plans.q_d.shape == (3, 1000, 3)
     q_numpy = throughput.numpy_loop_method(task, plans)[1]()
     state, _ = throughput.c_floor_method(task, plans)[1]()
-    adr = mujoco.mj_stateSize(mujoco.MjModel.from_xml_path(task.spec.model_file), mujoco.mjtState.mjSTATE_TIME)
+    adr = mujoco.mj_stateSize(mujoco.MjModel.from_xml_path(task.info.model_file), mujoco.mjtState.mjSTATE_TIME)
     q_floor = np.concatenate([np.asarray(task.data.qpos)[None, None].repeat(3, 0), state[:, :-1, adr:adr + 3]], axis=1)
     np.testing.assert_allclose(q_floor, q_numpy, atol=1e-9)
     f32 = jax.tree.map(lambda x: np.asarray(x, np.float32), plans)
@@ -71,7 +71,7 @@ def test_the_gravity_compensated_kuka_stays_off_its_limits():
 
     def constraint_rows(task):
         plans = throughput.sample_plans(task)
-        m, w = open_model(task.spec.model_file), task.spec.wiring
+        m, w = open_model(task.info.model_file), task.spec.wiring
         d, lim, rows = mujoco.MjData(m), np.asarray(task.hyper.tau_limit), 0
         qi, di, ai = list(w.qpos_idx), list(w.dof_idx), list(w.act_idx)
         for k in range(plans.q_d.shape[0]):
@@ -88,7 +88,7 @@ def test_the_gravity_compensated_kuka_stays_off_its_limits():
     assert np.all(np.asarray(task.model.body_gravcomp)[1:] == 1)
     assert constraint_rows(task) == 0
     no_ff = throughput.task_with_rollouts("kuka_viapoint_no_feedforward", 2)
-    assert no_ff.spec.name == "kuka_viapoint_no_feedforward"
+    assert no_ff.info.name == "kuka_viapoint_no_feedforward"
     assert np.all(np.asarray(no_ff.model.body_gravcomp) == 0)
     assert constraint_rows(no_ff) > 0
 
@@ -101,7 +101,8 @@ def test_the_native_overhead_timers_see_the_engines_calls_and_are_removed():
     assert set(native_overhead.PARTS) < set(row)
     assert all(row[part] > 0 for part in ("C roll-outs", "controls", "start states", "round trip"))
     assert row["C roll-outs"] + row["controls"] < row["iteration"]
-    spec = throughput.task_with_rollouts("phantom_viapoint", 2).spec
-    native = pd_actuator_model(NativeEngine(spec.model_file, spec.wiring))
+    task = throughput.task_with_rollouts("phantom_viapoint", 2)
+    spec, info = task.spec, task.info
+    native = pd_actuator_model(NativeEngine(info.model_file, spec.wiring))
     assert not {"run", "controls", "initial_states"} & set(vars(native))
     assert isinstance(native.pool, mujoco.rollout.Rollout)  # the timers are gone after the measurement

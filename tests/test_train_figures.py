@@ -126,9 +126,9 @@ def test_checkpoint_keeps_the_fields_it_was_given(tmp_path, with_qpos):
     snap = _snapshot(3, 4, 3, 100, 1.0)
     if not with_qpos:
         del snap["qpos"]
-    state = SimpleNamespace(theta={"traj": np.zeros((3, 2))}, elite_samples={"traj": np.zeros(1)},
-                            update=np.int32(0), elite_state_costs=np.zeros(1),
-                            elite_terminal_costs=np.zeros(1), elite_valid=np.zeros(1, bool))
+    elites = SimpleNamespace(samples={"traj": np.zeros(1)}, state_costs=np.zeros(1),
+                             terminal_costs=np.zeros(1), valid=np.zeros(1, bool))
+    state = SimpleNamespace(theta={"traj": np.zeros((3, 2))}, update=np.int32(0), elites=elites)
     one, per_learner = ({0: snap, 10: snap}, lambda s: s), ([{0: snap}, {1: snap}], lambda s: s[1])
     for snapshots, pick in (one, per_learner):
         checkpoint.save(tmp_path, config={}, state=state, key=np.zeros(2, np.uint32), next_call=1,

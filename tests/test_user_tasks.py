@@ -141,6 +141,15 @@ TEMPLATE = """
 from examples import planar_dwell
 from pi2jax.tasks import build
 
+def wide_cost(record, plan, cost, dt):
+    return {"wide": record.q[:, :1]}, {}
+
+def long_terminal(record, plan, cost, dt):
+    return {"a": record.q[:, 0]}, {"end": record.q[:, 1]}
+
+def bad_key(record, plan, cost, dt):
+    return {"a": record.q[:, 0] * cost["no_such_parameter"]}, {}
+
 def make_task():
     settings = dict(name="user", xml=planar_dwell.MJCF, joints=planar_dwell.JOINTS, sites=("tip",), start=planar_dwell.START,
                     goal=planar_dwell.GOAL, duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, components=(),
@@ -151,7 +160,7 @@ def make_task():
 
 
 def changed(**changes):
-    return f"CHANGES = {changes!r}\n" + TEMPLATE
+    return TEMPLATE + f"CHANGES = {changes!r}\n"
 
 
 BAD = {
@@ -173,7 +182,7 @@ BAD = {
         from pi2jax.tasks import build
         def make_task():
             return build.make(name="x", xml="<mujoco><worldbody><body></mujoco>", joints=("a",), start=(0,), goal=(1,),
-                              duration=1.0, dt=0.002, cost_fn=planar_dwell.cost, components=(), cost={}, initial_gains=1.0,
+                              duration=1.0, dt=0.002, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
                               k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
         """, "cannot load MJCF text"),
     "missing_file": ("""
@@ -181,7 +190,7 @@ BAD = {
         from pi2jax.tasks import build
         def make_task():
             return build.make(name="x", xml="/no/such/robot.xml", joints=("a",), start=(0,), goal=(1,),
-                              duration=1.0, dt=0.002, cost_fn=planar_dwell.cost, components=(), cost={}, initial_gains=1.0,
+                              duration=1.0, dt=0.002, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
                               k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
         """, "cannot load /no/such/robot.xml"),
     "missing_joint": ("""
@@ -189,7 +198,7 @@ BAD = {
         from pi2jax.tasks import build
         def make_task():
             return build.make(name="x", xml=planar_dwell.MJCF, joints=("shoulder", "wrist"), start=(0, 0), goal=(1, 1),
-                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, components=(), cost={}, initial_gains=1.0,
+                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
                               k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
         """, "MJCF text has no joint named 'wrist'"),
     "missing_actuator": ("""
@@ -198,9 +207,41 @@ BAD = {
         def make_task():
             xml = planar_dwell.MJCF.replace('<motor name="elbow" joint="elbow" ctrlrange="-12 12"/>', '')
             return build.make(name="x", xml=xml, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
-                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, components=(), cost={}, initial_gains=1.0,
+                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
                               k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
         """, "MJCF text has no actuator on joint 'elbow'"),
+    "position_servo": ("""
+        from examples import planar_dwell
+        from pi2jax.tasks import build
+        def make_task():
+            xml = planar_dwell.MJCF.replace('<motor name="elbow" joint="elbow" ctrlrange="-12 12"/>',
+                                            '<position name="elbow" joint="elbow" kp="10" ctrlrange="-12 12"/>')
+            return build.make(name="x", xml=xml, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
+                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
+                              k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
+        """, "actuator 'elbow' on joint 'elbow' is not a torque motor (it is a servo"),
+    "velocity_servo": ("""
+        from examples import planar_dwell
+        from pi2jax.tasks import build
+        def make_task():
+            xml = planar_dwell.MJCF.replace('<motor name="shoulder" joint="shoulder" ctrlrange="-12 12"/>',
+                                            '<velocity name="sv" joint="shoulder" kv="2"/>')
+            return build.make(name="x", xml=xml, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
+                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
+                              k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
+        """, "actuator 'sv' on joint 'shoulder' is not a torque motor"),
+    "component_typo": (changed(components=("dwel", "gain", "acc", "rest")),
+                       "components do not match the cost function (not returned by the cost function: dwel; "
+                       "returned but not listed: dwell)"),
+    "components_of_a_task_built_by_hand": (
+        changed() + "\n_make = make_task\ndef make_task():\n    return _make().replace_info(components=('via',))\n",
+        "components do not match the cost function"),
+    "step_cost_shape": (changed(cost_fn="COST").replace("'COST'", "wide_cost"),
+                        "step cost 'wide' has shape (250, 1), expected (250,) (N = 250 control steps)"),
+    "terminal_cost_shape": (changed(cost_fn="COST").replace("'COST'", "long_terminal"),
+                            "terminal cost 'end' has shape (250,), expected ()"),
+    "cost_crashes": (changed(cost_fn="COST").replace("'COST'", "bad_key"),
+                     "the cost function failed on a roll-out's record: KeyError: 'no_such_parameter'"),
     "not_a_task": ("def make_task():\n    return 42\n", "make_task() returned int, not a pi2jax Task"),
     "crashes": ("def make_task():\n    return {}['x']\n", "failed to build: KeyError"),
     "no_function": ("x = 1\n", "has no function make_task"),

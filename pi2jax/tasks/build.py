@@ -11,8 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from pi2jax import dmp, gains
-from pi2jax.task import Hyper, Task, TaskSpec
-from pi2jax.tasks import mjcf
+from pi2jax.task import Hyper, Task, TaskInfo, TaskSpec
+from pi2jax.tasks import contract, mjcf
 
 
 def _f32(x):
@@ -73,7 +73,7 @@ def make(
     duration: float | None = None,
     dt: float,
     cost_fn: Callable,
-    components: tuple[str, ...],
+    components: tuple[str, ...] | None = None,
     cost: dict,
     initial_gains,
     k_min,
@@ -101,7 +101,8 @@ def make(
     demo[0] (other joints of the model at ``start_qpos``, default the model's qpos0).
     cost_fn(record, plan, cost, dt) -> ({name: (N,)} per-step costs, {name: ()} terminal costs), in JAX:
     record (:class:`pi2jax.rollout.Record`) and plan (:class:`pi2jax.rollout.Plan`) of one roll-out, cost
-    the dict of parameters below; components: every name it returns, step and terminal.
+    the dict of parameters below; it runs once here on abstract values to check those shapes.
+    components: every name it returns, step and terminal (None: taken from the cost function).
     cost: the cost function's parameters (values become float32 arrays unless they are integer arrays;
     keys starting with ``w_`` are weights and must be >= 0). initial_gains, k_min, k_max: () or (D,)
     [Nm/rad]. xi is the per-joint critical damping of the model at demo[0] (K_D = xi sqrt(K_P)).
@@ -125,11 +126,9 @@ def make(
     if abs(m.opt.timestep - dt) > 1e-12:
         raise ValueError(f"{name} expects a {dt} s physics step, {mjcf.describe(xml)} has {m.opt.timestep}")
     cfg = dmp.DMPConfig(n_dofs=d, n_basis=n_basis, n_steps=n, dt=dt)
-    spec = TaskSpec(
-        name=name, dmp=cfg, n_basis_gain=n_basis_gain, n_rollouts=n_rollouts, n_elite=n_elite,
-        wiring=wiring, cost_fn=cost_fn, components=components, joint_names=tuple(joints),
-        noise_per_step=noise_per_step, model_file=str(xml), summary_fn=summary_fn,
-    )
+    spec = TaskSpec(dmp=cfg, n_basis_gain=n_basis_gain, n_rollouts=n_rollouts, n_elite=n_elite,
+                    wiring=wiring, cost_fn=cost_fn, noise_per_step=noise_per_step)
+    info = TaskInfo(name=name, joint_names=tuple(joints), model_file=str(xml), summary_fn=summary_fn)
     model, data = mjcf.start_state(m, wiring, demo[0], start_qpos)
     per_joint = lambda x: _f32(np.broadcast_to(np.asarray(x, float), (d,)))  # noqa: E731
     hyper = Hyper(
@@ -144,4 +143,5 @@ def make(
     )
     theta0 = {"traj": dmp.fit(cfg, _f32(demo)).astype(jnp.float32),
               "gain": gains.constant_gains(per_joint(initial_gains), d, n_basis_gain).astype(jnp.float32)}
-    return Task(spec=spec, model=model, data=data, hyper=hyper, theta0=theta0)
+    task = Task(spec=spec, model=model, data=data, hyper=hyper, theta0=theta0, info=info)
+    return task.replace_info(components=contract.components(task, components))

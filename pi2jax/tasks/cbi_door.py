@@ -78,5 +78,5 @@ def make_task(n_rollouts: int = 5, n_elite: int = 5, n_basis: int = 10, n_basis_
         n_basis=n_basis, n_basis_gain=n_basis_gain, noise_per_step=noise_per_step,
         start_qpos=mjcf.keyframe_qpos(xml, "start"),
     )
-    return task.replace(spec=task.spec.replace(snapshots=(0, 6), figures=("trajectories", "gain_schedules", "object_angle")))
+    return task.replace_info(snapshots=(0, 6), figures=("trajectories", "gain_schedules", "object_angle"))
 

@@ -140,4 +140,4 @@ def make_task(n_rollouts: int = 4, n_elite: int = 2, n_basis: int = 10, n_basis_
         gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite, n_basis=n_basis, n_basis_gain=n_basis_gain,
         noise_per_step=noise_per_step,
     )
-    return task.replace(spec=task.spec.replace(snapshots=(0, 30), figures=("end_effector_paths", "gain_schedules", "trajectories")))
+    return task.replace_info(snapshots=(0, 30), figures=("end_effector_paths", "gain_schedules", "trajectories"))

@@ -35,12 +35,18 @@ def load(path, joint_names, site_names=(), *, n_substeps=1, feedforward="none"):
         drivers = [a for a in range(m.nu) if int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT) and m.actuator_trnid[a, 0] == j]
         if not drivers:
             raise ValueError(f"{path} has no actuator on joint {name!r}")
+        for a in drivers:  # every actuator on the joint acts, even one pi2jax leaves at ctrl 0
+            why = _not_a_torque_motor(m, a)
+            if why:
+                label = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
+                raise ValueError(f"{path}: actuator {label!r} on joint {name!r} is not a torque motor ({why}); "
+                                 "pi2jax computes the PD torque itself (Eq. 20): use <motor joint=... gear=\"1\"/>")
+        if len(drivers) > 1:
+            raise ValueError(f"{path}: joint {name!r} has {len(drivers)} actuators; pi2jax drives each joint with one motor")
         a = drivers[0]
         qpos_idx.append(int(m.jnt_qposadr[j]))
         dof_idx.append(int(m.jnt_dofadr[j]))
         act_idx.append(a)
-        if abs(float(m.actuator_gear[a, 0]) - 1.0) > 1e-12:
-            raise ValueError(f"actuator {a} on joint {name!r} has gear {m.actuator_gear[a, 0]}; pi2jax needs gear 1 (ctrl = torque)")
         limit = np.inf
         if m.actuator_ctrllimited[a]:
             limit = min(limit, float(np.max(np.abs(m.actuator_ctrlrange[a]))))
@@ -55,6 +61,21 @@ def load(path, joint_names, site_names=(), *, n_substeps=1, feedforward="none"):
         site_ids.append(s)
     wiring = Wiring(tuple(qpos_idx), tuple(dof_idx), tuple(act_idx), tuple(site_ids), n_substeps, feedforward)
     return m, wiring, np.asarray(limits)
+
+
+def _not_a_torque_motor(m: mujoco.MjModel, a: int) -> str:
+    """Why actuator ``a`` does not turn ctrl into that torque on its joint ("" when it does): a torque
+    motor has no activation dynamics, a fixed gain of 1, no bias (a <position> or <velocity> servo
+    has an affine bias) and gear 1."""
+    if int(m.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE):
+        return f"it has activation dynamics, dyntype {mujoco.mjtDyn(int(m.actuator_dyntype[a])).name}"
+    if int(m.actuator_biastype[a]) != int(mujoco.mjtBias.mjBIAS_NONE):
+        return "it is a servo: a <position> or <velocity> actuator, or a bias of its own"
+    if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED) or abs(float(m.actuator_gainprm[a, 0]) - 1) > 1e-12:
+        return f"its gain is not a fixed 1 (gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name}, gain {m.actuator_gainprm[a, 0]:g})"
+    if abs(float(m.actuator_gear[a, 0]) - 1.0) > 1e-12:
+        return f"gear {m.actuator_gear[a, 0]:g}, not 1"
+    return ""
 
 
 def _data_at(m: mujoco.MjModel, wiring: Wiring, q0, qpos=None) -> mujoco.MjData:

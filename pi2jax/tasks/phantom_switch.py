@@ -71,4 +71,4 @@ def make_task(n_rollouts: int = 4, n_elite: int = 4, n_basis: int = 20, n_basis_
         gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite, n_basis=n_basis, n_basis_gain=n_basis_gain,
         noise_per_step=noise_per_step,
     )
-    return task.replace(spec=task.spec.replace(snapshots=(0, 4, 30), figures=("gain_schedules", "trajectories", "object_angle")))
+    return task.replace_info(snapshots=(0, 4, 30), figures=("gain_schedules", "trajectories", "object_angle"))

@@ -1,9 +1,8 @@
 """A whole training run as one compiled function: ``lax.scan`` of :func:`pi2jax.iteration.iteration`.
 
-    state, key, history = train(task, init(task), jax.random.PRNGKey(0), n_updates=100)
+    state, key, history = learn(task, init(task), jax.random.PRNGKey(0), n_updates=100)
     # S seeds at once:
-    train_seeds = jax.vmap(train, in_axes=(None, 0, 0, None))
-    states, keys, histories = jax.jit(train_seeds, static_argnums=3)(task, init_seeds(task, 8), seed_keys(0, 8), 100)
+    states, keys, histories = learn_seeds(task, init_seeds(task, 8), seed_keys(0, 8), 100)
 
 The keys follow the CLI's loop (``key, sub = split(key)`` before each update), so the scan reproduces
 ``python -m pi2jax.train`` for the same seed, and a Python loop of ``jit_iteration`` with the same keys.
@@ -15,11 +14,13 @@ import functools
 
 import jax
 
-from pi2jax.iteration import Metrics, PI2State, iteration
+from pi2jax._runtime import jit as _jit
+from pi2jax.iteration import LearnerState, Metrics, iteration
 from pi2jax.task import Task
 
 
-def train(task: Task, state: PI2State, key: jax.Array, n_updates: int, mesh=None) -> tuple[PI2State, jax.Array, Metrics]:
+def learn(task: Task, state: LearnerState, key: jax.Array, n_updates: int, mesh=None
+          ) -> tuple[LearnerState, jax.Array, Metrics]:
     """``n_updates`` PI² updates. Pure; jit it with ``static_argnames=("n_updates", "mesh")``.
 
     Returns (state after the updates, the key to continue with, metrics stacked over updates: cost (U,),
@@ -38,12 +39,12 @@ def train(task: Task, state: PI2State, key: jax.Array, n_updates: int, mesh=None
     return state, key, metrics
 
 
-jit_train = jax.jit(train, static_argnames=("n_updates", "mesh"))
+jit_learn = _jit(learn, static_argnames=("n_updates", "mesh"))
 
 
-@functools.partial(jax.jit, static_argnames=("n_updates",))
-def train_seeds(task: Task, states: PI2State, keys: jax.Array, n_updates: int):
-    """S independent runs in one compiled function: :func:`train` vmapped over the leading axis of
+@functools.partial(_jit, static_argnames=("n_updates",))
+def learn_seeds(task: Task, states: LearnerState, keys: jax.Array, n_updates: int):
+    """S independent runs in one compiled function: :func:`learn` vmapped over the leading axis of
     ``states`` (:func:`pi2jax.iteration.init_seeds`) and ``keys`` (S, 2) (:func:`pi2jax.iteration.seed_keys`).
     Every output has a leading S axis."""
-    return jax.vmap(train, in_axes=(None, 0, 0, None))(task, states, keys, n_updates)
+    return jax.vmap(learn, in_axes=(None, 0, 0, None))(task, states, keys, n_updates)
