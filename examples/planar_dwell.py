@@ -8,7 +8,7 @@ they buy.
 
     python -m pi2jax.train --task examples.planar_dwell:make_task --out runs/planar_dwell
     python -m pi2jax.replay --policy runs/planar_dwell/policy.npz
-    python examples/planar_dwell.py          # the library walk-through of the README
+    python examples/planar_dwell.py          # the walk-through of docs/library.md
 
 Everything a task needs is here: an MJCF model (as text), the joints, a cost function in JAX, and numbers.
 """
@@ -110,21 +110,13 @@ def make_task(n_rollouts: int = 6, n_elite: int = 2, duration: float = 1.0, sigm
 
 
 def main(argv=None) -> int:
-    """The README's walk-through: train with lax.scan, 8 seeds at once, a sweep of 8 noise levels in one
-    call, then export the policy and replay it in MuJoCo's C engine."""
+    """The library guide's walk-through: train with lax.scan, 8 seeds at once, a sweep of 8 noise
+    levels in one call, then export the policy and replay it in MuJoCo's C engine."""
     import argparse
     import time
     from pathlib import Path
 
     import pi2jax
-
-    pi2jax.configure_cpu()  # one JAX CPU device per core, XLA's safe compile: before JAX starts
-
-    pi2jax.enable_compilation_cache()
-    import jax
-
-    from pi2jax import iteration as it
-    from pi2jax import learning, policy, replay
 
     p = argparse.ArgumentParser(prog="python examples/planar_dwell.py", description="pi2jax as a library, on a task of its own")
     p.add_argument("--updates", type=int, default=40, help="PI² updates per run (default 40)")
@@ -132,6 +124,13 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.updates < 1:
         p.exit(2, "python examples/planar_dwell.py: error: --updates must be >= 1\n")
+    pi2jax.configure_cpu()  # one JAX CPU device per core, XLA's safe compile: before JAX starts
+    pi2jax.enable_compilation_cache()
+    import jax
+
+    from pi2jax import iteration as it
+    from pi2jax import learning, policy, replay
+
     task = make_task()
     t0 = time.perf_counter()
 

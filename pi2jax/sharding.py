@@ -1,7 +1,7 @@
 """Split the K roll-outs of an iteration over local devices (on a CPU: one JAX device per core).
 
 MJX on one CPU device uses about 1.3 cores; with ``jax_num_cpu_devices`` set to the core count
-(pi2jax/_runtime.py does, before JAX starts) and the roll-outs split with ``shard_map``, the
+(``pi2jax.configure_cpu()`` does, before JAX starts) and the roll-outs split with ``shard_map``, the
 roll-outs of an iteration run on all cores. The model and the policy are replicated.
 """
 

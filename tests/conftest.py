@@ -12,6 +12,21 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 
 
+def pytest_addoption(parser):
+    parser.addoption("--full", action="store_true",
+                     help="the full tier: also the tests marked slow (what CI runs)")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The default tier leaves out the tests marked ``slow``; ``--full`` (or any ``-m``) keeps them."""
+    if config.getoption("--full") or config.getoption("markexpr"):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow")]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if not item.get_closest_marker("slow")]
+
+
 @pytest.fixture
 def x64():
     """Run a test in float64, restoring the previous setting afterwards."""

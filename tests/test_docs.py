@@ -228,7 +228,7 @@ def test_the_setup_commands_are_there():
     readme = [cmd for path, _, cmd in all_commands() if path == "README.md"]
     venv = "python3 -m venv .venv && . .venv/bin/activate && "
     assert readme[0] == venv + "pip install . && python -m pi2jax.train --task phantom_viapoint"
-    assert readme[1] == venv + 'pip install ".[test]" && python -m pytest -q'
+    assert readme[1] == venv + 'pip install ".[test]" && python -m pytest -q --full'
 
 
 @pytest.mark.parametrize("path,line,cmd", all_commands(),

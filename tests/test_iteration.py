@@ -145,6 +145,7 @@ def test_experiment1_meets_the_papers_claims(phantom_task):
     assert s["kp_after_1.6s_over_kmin"] <= 0.05, s
 
 
+@pytest.mark.slow  # full tier: the optimizer samples per-step noise in test_library_api.py
 def test_per_step_noise_runs_and_learns():
     task = make_task("phantom_viapoint", noise_per_step=True, n_elite=1)
     initial = float(it.jit_evaluate(task, task.theta0).cost)
@@ -153,6 +154,7 @@ def test_per_step_noise_runs_and_learns():
     assert costs[-1] < initial and np.all(np.isfinite(costs))
 
 
+@pytest.mark.slow  # full tier: vmap over seeds is in test_library_api.py
 def test_vmap_over_hyperparameters_is_one_compiled_call(phantom_task):
     """A sweep of exploration noise levels: vmap over Hyper, no recompilation for new values."""
     hp = phantom_task.hyper

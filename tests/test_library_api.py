@@ -166,6 +166,7 @@ def test_vmap_over_seeds_is_one_function_equal_to_single_runs(dwell):
     assert len({float(c) for c in histories.cost[:, -1]}) == 3
 
 
+@pytest.mark.slow  # full tier: the default tier shards roll-outs in test_sharding.py
 def test_seeds_sharded_over_two_devices_equal_one_device(dwell):
     mesh = rollout_mesh(3)
     assert mesh is not None and mesh.size == 2  # conftest asks for 2 CPU devices; 3 seeds need padding
@@ -180,6 +181,7 @@ def test_seeds_sharded_over_two_devices_equal_one_device(dwell):
     sharded(a_state, keys)  # takes back its own state
 
 
+@pytest.mark.slow  # full tier: docs/library.md computes the same gradient
 def test_gradient_of_a_rollout_cost_is_finite_and_points_downhill():
     """MJX roll-outs are differentiable: d cost / d theta_traj, and a small step against it lowers the cost."""
     task = make_task("examples.planar_dwell:make_task", duration=0.2)  # N = 50

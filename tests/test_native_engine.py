@@ -36,8 +36,8 @@ def test_actuator_folding_is_the_pd_law_exactly(tasks, name):
 
 
 # (task, tolerance on qpos over the roll-out): MJX is float32, the C engine float64; contact drifts more
-# (an arm without contact and the door with it in the quick tier, the others in the extended one)
-AGREEMENT = [("phantom_viapoint", 1e-4), ("cbi_door", 5e-3),
+# (an arm without contact in the default tier, the others in the full tier)
+AGREEMENT = [("phantom_viapoint", 1e-4), pytest.param("cbi_door", 5e-3, marks=pytest.mark.slow),
              pytest.param("kuka_viapoint", 1e-3, marks=pytest.mark.slow),
              pytest.param("phantom_switch", 5e-3, marks=pytest.mark.slow)]
 

@@ -59,6 +59,7 @@ def test_step_equals_mjx_step_with_and_without_an_active_limit(phantom_task):
     assert float(jnp.abs(limited.qfrc_constraint).max()) > 0 and float(jnp.abs(free.qfrc_constraint).max()) == 0
 
 
+@pytest.mark.slow  # full tier: the default tier checks one step at a limit
 def test_a_batch_with_one_rollout_at_a_limit_equals_one_at_a_time(phantom_task):
     """vmap makes one decision for the batch: the solver runs for all when one roll-out needs it;
     each roll-out still equals its own unbatched step, limited or not."""
@@ -73,6 +74,7 @@ def test_a_batch_with_one_rollout_at_a_limit_equals_one_at_a_time(phantom_task):
     assert float(jnp.abs(stepped.qfrc_constraint[1]).max()) > 0
 
 
+@pytest.mark.slow  # full tier: the default tier checks the step itself
 def test_derivatives_through_the_step_equal_mjx_step(phantom_task):
     """Forward-mode derivatives (MJX's solver is a while loop, so reverse mode works only for models
     without constraint rows, as with mjx.step) equal those of mjx.step, with and without a limit."""
@@ -96,8 +98,10 @@ def test_derivatives_through_the_step_equal_mjx_step(phantom_task):
 # against MuJoCo's C mj_step in float64, both closing the same PD law. Contact and static friction
 # amplify float32 rounding: on the door one of these noisy roll-outs ends 0.098 rad from C in its last
 # 70 ms, with pi2jax.physics.step and with mjx.step alike (the hand slips on the door at another step).
-TRAJECTORY_TOLERANCE = [("phantom_viapoint", 5e-4), ("kuka_viapoint", 5e-3), ("phantom_switch", 5e-3),
-                        ("cbi_door", 0.12)]
+# The Phantom in the default tier, the other tasks in the full tier.
+TRAJECTORY_TOLERANCE = [("phantom_viapoint", 5e-4), pytest.param("kuka_viapoint", 5e-3, marks=pytest.mark.slow),
+                        pytest.param("phantom_switch", 5e-3, marks=pytest.mark.slow),
+                        pytest.param("cbi_door", 0.12, marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("name, atol", TRAJECTORY_TOLERANCE)

@@ -188,6 +188,7 @@ def _lines(fig, gid):
     return [ln for ax in fig.axes for ln in ax.get_lines() if ln.get_gid() == gid]
 
 
+@pytest.mark.slow  # full tier: three joints are drawn in the default tier
 def test_seven_joints_wrap_onto_a_readable_grid(tmp_path, t):
     snaps = _snapshots7(t)
     marks = [plots.TimeMark("door moves (update 100)", 1.2, "thick"),

@@ -19,7 +19,7 @@ def run(module, *args):
     return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, env=env, timeout=600)
 
 
-# the Phantom in the quick tier; the other tasks in the extended one (-m slow)
+# the Phantom in the default tier; the other tasks in the full tier (--full)
 @pytest.mark.parametrize("name", ["phantom_viapoint"] + [
     pytest.param(name, marks=pytest.mark.slow) for name in ("kuka_viapoint", "phantom_switch", "cbi_door")
 ])

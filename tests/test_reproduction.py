@@ -69,6 +69,7 @@ def test_reproduction_md_has_a_table_for_every_task():
         assert f"<!-- reproduction:{task}:end -->" in text
 
 
+@pytest.mark.slow  # full tier: a 100-update training
 def test_seed_0_of_the_phantom_matches_the_committed_docs(tmp_path):
     """docs/phantom_viapoint/summary.json is what `python -m pi2jax.train --task phantom_viapoint`
     gives today: the documents cannot drift from the code unnoticed."""

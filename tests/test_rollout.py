@@ -51,7 +51,9 @@ def evaluation(phantom_task):
 # (task, tolerance on qpos [rad or m] over the whole roll-out, MJX float32 against C float64)
 # open loop, so float32 rounding grows; with contact most (the switch: 5.09e-3 with mjx.step and
 # pi2jax.physics.step alike)
-ENGINE_CASES = [("phantom_viapoint", 2e-4), ("kuka_viapoint", 2e-3), ("phantom_switch", 6e-3)]
+# (the Phantom in the default tier, the others in the full tier)
+ENGINE_CASES = [("phantom_viapoint", 2e-4), pytest.param("kuka_viapoint", 2e-3, marks=pytest.mark.slow),
+                pytest.param("phantom_switch", 6e-3, marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("name, atol", ENGINE_CASES)
@@ -84,6 +86,7 @@ def test_torques_respect_the_actuator_limits(phantom_task, evaluation):
     assert np.all(np.abs(tau) <= lim + 1e-6) and np.any(np.isclose(np.abs(tau), lim))
 
 
+@pytest.mark.slow  # full tier: the KUKA feeds its gravity forward in every KUKA test
 def test_bias_feedforward_adds_the_engines_bias_torque(tmp_path):
     """On the arm without gravcomp (so the bias includes gravity, ~1e-2 Nm), 'bias' adds the
     engine's qfrc_bias of the previous step's forward pass to the PD torque."""

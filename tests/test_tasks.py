@@ -24,7 +24,7 @@ def test_task_builds_and_its_initial_cost_is_the_sum_of_its_components(name):
     assert np.all(kp >= np.asarray(task.hyper.k_min) - 1e-6) and np.all(kp <= np.asarray(task.hyper.k_max) + 1e-6)
 
 
-# the Phantom in the quick tier; the other tasks in the extended one (-m slow)
+# the Phantom in the default tier; the other tasks in the full tier (--full)
 @pytest.mark.parametrize("name", [
     name if name == "phantom_viapoint" else pytest.param(name, marks=pytest.mark.slow) for name in sorted(TASKS)
 ])

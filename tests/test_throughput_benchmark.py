@@ -6,6 +6,7 @@ import jax
 import mujoco
 import mujoco.rollout
 import numpy as np
+import pytest
 
 from benchmarks import throughput
 from pi2jax.rollout import rollout
@@ -41,6 +42,7 @@ def test_benchmark_writes_json_markdown_and_plot(tmp_path):
     assert js.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow  # full tier: a benchmark tool
 def test_the_profile_prefixes_add_up_to_the_physics_step(phantom_task):
     """benchmarks.profile times prefixes of pi2jax.physics.step: its last prefix, with Euler integration,
     is the step itself."""
@@ -93,6 +95,7 @@ def test_the_gravity_compensated_kuka_stays_off_its_limits():
     assert constraint_rows(no_ff) > 0
 
 
+@pytest.mark.slow  # full tier: a benchmark tool
 def test_the_native_overhead_timers_see_the_engines_calls_and_are_removed():
     from benchmarks import native_overhead
     from pi2jax.native_engine import NativeEngine, pd_actuator_model

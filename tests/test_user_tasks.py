@@ -52,6 +52,7 @@ def test_a_user_task_trains_resumes_and_replays(tmp_path, capsys):
     assert abs(diff) <= 10.0, printed
 
 
+@pytest.mark.slow  # full tier: learn_seeds equals single runs in test_library_api.py
 def test_seeds_train_together_and_match_single_runs(tmp_path, capsys):
     out = tmp_path / "seeds"
     code, err = run_cli(["--task", DWELL, "--updates", "3", "--seeds", "3", "--seed", "5", "--out", str(out)], capsys)
@@ -72,6 +73,7 @@ def test_seeds_train_together_and_match_single_runs(tmp_path, capsys):
     np.testing.assert_allclose(a["kp"], b["kp"], rtol=1e-3, atol=1e-3)
 
 
+@pytest.mark.slow  # full tier: single-learner resume is in test_resume.py
 def test_seeds_resume_exactly(tmp_path, capsys):
     straight, split = tmp_path / "straight", tmp_path / "split"
     common = ["--task", DWELL, "--seeds", "2", "--no-plots"]
