@@ -149,6 +149,9 @@ def wide_cost(record, plan, cost, dt):
 def long_terminal(record, plan, cost, dt):
     return {"a": record.q[:, 0]}, {"end": record.q[:, 1]}
 
+def two_terms(record, plan, cost, dt):
+    return {"a": record.q[:, 0]}, {"end": record.q[-1, 1]}
+
 def bad_key(record, plan, cost, dt):
     return {"a": record.q[:, 0] * cost["no_such_parameter"]}, {}
 
@@ -232,11 +235,12 @@ BAD = {
                               duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
                               k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
         """, "actuator 'sv' on joint 'shoulder' is not a torque motor"),
-    "component_typo": (changed(components=("dwel", "gain", "acc", "rest")),
-                       "components do not match the cost function (not returned by the cost function: dwel; "
-                       "returned but not listed: dwell)"),
+    "component_typo": (changed(cost_fn="COST", components=("a", "endd")).replace("'COST'", "two_terms"),
+                       "components do not match the cost function (not returned by the cost function: endd; "
+                       "returned but not listed: end)"),
     "components_of_a_task_built_by_hand": (
-        changed() + "\n_make = make_task\ndef make_task():\n    return _make().replace_info(components=('via',))\n",
+        changed(cost_fn="COST").replace("'COST'", "two_terms")
+        + "\n_make = make_task\ndef make_task():\n    return _make().replace_info(components=('via',))\n",
         "components do not match the cost function"),
     "step_cost_shape": (changed(cost_fn="COST").replace("'COST'", "wide_cost"),
                         "step cost 'wide' has shape (250, 1), expected (250,) (N = 250 control steps)"),
