@@ -21,6 +21,8 @@ object_angle        Figures 9, 11: the lever's or the door's angle against time.
 end_effector_paths  Figure 6: end-effector path projected on the x-y, x-z and y-z planes.
 throughput          benchmarks/throughput.py: roll-out steps/s against K per method, log-log,
                     one panel per task.
+write_run_figures   a training run's figures (python -m pi2jax.train), S >= 1 learners, from
+                    its history rows and snapshots; write_figures: one learner's.
 
 Line styles follow the paper: ``"thin"`` (initial policy), ``"dashed"`` (intermediate
 update) and ``"thick"`` (final policy). The thick line is drawn lowest and in colour, the
@@ -37,6 +39,7 @@ import os
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from pathlib import Path
 from typing import NamedTuple
 
 import matplotlib
@@ -59,6 +62,8 @@ __all__ = [
     "object_angle",
     "throughput",
     "trajectories",
+    "write_figures",
+    "write_run_figures",
 ]
 
 DPI = 120
@@ -862,3 +867,163 @@ def throughput(rows: Sequence[Mapping], path: str | os.PathLike, *,
         if title:
             fig.suptitle(title)
     return fig
+
+
+# --- The figures of a training run (python -m pi2jax.train) ----------------------------------
+
+SUCCESS_TERMS = ("switch", "door")
+
+
+def write_run_figures(out, dirs, task, rows, snapshots, seeds) -> None:
+    """The figures of a run of S = len(dirs) learners. One learner: its figures in ``out``
+    (:func:`write_figures`). S learners: the median and interquartile learning curve in ``out``,
+    and each learner's figures in its own directory. rows: (S,) lists of history rows;
+    snapshots: (S,) dicts {update: snapshot}; seeds: (S,)."""
+    if len(dirs) == 1:
+        write_figures(out, task, rows[0], snapshots[0])
+        return
+    n = min(len(r) for r in rows)
+    costs = np.array([[row["cost"] for row in r[:n]] for r in rows])
+    learning_curve_seeds(np.arange(n), costs, Path(out) / "learning_curve.png",
+                         title=task.info.name, seeds=seeds)
+    for d, r, snaps in zip(dirs, rows, snapshots):
+        write_figures(d, task, r, snaps)
+
+
+def write_figures(out, task, rows, snapshots) -> None:
+    """One learner's figures in ``out``: the learning curve of its history rows and, per
+    ``info.figures``, the figures of its snapshots {update: :func:`pi2jax.recorder.snapshot`}
+    ("q", "q_d", "kp" (N, D), "sites" (N, n_sites, 3), "qpos" (N, nq), the last optional)."""
+    out = Path(out)
+    spec, info, c, dt = task.spec, task.info, task.hyper.cost, task.spec.dmp.dt
+    history = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    learning_curve(history, out / "learning_curve.png", components=info.components,
+                   title=info.name, success=_success_column(info, history))
+    t = np.arange(spec.dmp.n_steps) * dt
+    ups = sorted(snapshots)
+    styles = _snapshot_styles(ups)
+    snaps = [Snapshot(f"update {u}", snapshots[u]["q"], snapshots[u]["q_d"],
+                      snapshots[u]["kp"], styles[u]) for u in ups]
+    obj = _object(c)
+    angles = _object_angles(obj, snapshots) if obj else {}
+    onsets = _onset_marks(obj, angles, styles, dt) if obj else []
+    marks = _via_marks(c, dt) + onsets
+    if "trajectories" in info.figures:
+        trajectories(t, snaps, out / "trajectories.png", joint_names=info.joint_names,
+                     via_points=_cost_via_points(c, dt), title=info.name, marks=marks,
+                     limits=_joint_limits(task))
+    if "gain_schedules" in info.figures:
+        gain_schedules(t, snaps, out / "gain_schedules.png", joint_names=info.joint_names,
+                       title=info.name, marks=marks)
+    if "end_effector_paths" in info.figures:
+        paths = [(f"update {u}", snapshots[u]["sites"][:, 0], styles[u]) for u in ups]
+        via_point = np.asarray(c["via_point"]) if "via_point" in c else None
+        end_effector_paths(paths, out / "end_effector_paths.png", via_point=via_point,
+                           title=info.name)
+    if "object_angle" in info.figures and angles:
+        curves = [(f"update {u}", angles[u], styles[u]) for u in sorted(angles)]
+        object_angle(t, curves, out / "object_angle.png", threshold=obj.threshold,
+                     threshold_label=obj.threshold_label, ylabel=obj.ylabel, marks=onsets,
+                     title=info.name)
+
+
+def _snapshot_styles(ups) -> dict:
+    """{update: line style} of the sorted snapshot updates: the first thin, the last thick, the
+    ones between dashed and dotted in turn."""
+    middle = {u: ("dashed", "dotted")[i % 2] for i, u in enumerate(ups[1:-1])}
+    return {ups[0]: "thin", **middle, ups[-1]: "thick"}
+
+
+def _success_column(info, history) -> str | None:
+    """The history column of a task's terminal success term ("cost_switch", "cost_door": zero,
+    or at most 1e-6, when the task is achieved), or None."""
+    return next((f"cost_{n}" for n in info.components
+                 if n in SUCCESS_TERMS and f"cost_{n}" in history), None)
+
+
+def _cost_via_points(cost, dt) -> list:
+    """(joint, t [s], angle [rad]) of per-joint via-points (cost keys via_joint, via_step,
+    via_target: (V,) each), drawn as circles."""
+    if not {"via_joint", "via_step", "via_target"} <= set(cost):
+        return []
+    return [(int(j), float(s) * dt, float(v))
+            for j, s, v in zip(cost["via_joint"], cost["via_step"], cost["via_target"])]
+
+
+def _via_marks(cost, dt) -> list:
+    """Time marks (label, t [s], None) at the via-point times (cost key via_step): one for a
+    task-space via-point, one per time for per-joint via-points (drawn as circles too)."""
+    if "via_step" not in cost:
+        return []
+    steps = np.atleast_1d(np.asarray(cost["via_step"]))
+    label = "via-point" if steps.size == 1 else "via-point times"
+    return [(label, float(k) * dt, None) for k in steps]
+
+
+class _Object(NamedTuple):
+    """The object a task moves: its name, qpos address, success threshold [rad], the distance
+    from rest that counts as moving [rad] (signed: opening only, else either way), and texts."""
+
+    name: str
+    qpos: int
+    threshold: float
+    moves: float
+    signed: bool
+    ylabel: str
+    threshold_label: str
+
+
+def _object(cost) -> _Object | None:
+    """The switch's lever or the door, found from the task's cost parameters; None if neither.
+    Motion onset uses the tasks' own thresholds (phantom_switch.LEVER_MOVES,
+    cbi_door.DOOR_MOVES)."""
+    from pi2jax.tasks.cbi_door import DOOR_MOVES as DOOR_MOVES_RAD
+    from pi2jax.tasks.phantom_switch import LEVER_MOVES as LEVER_MOVES_RAD
+
+    if "switch_qpos" in cost and "threshold" in cost:
+        return _Object("lever", int(cost["switch_qpos"]), float(cost["threshold"]),
+                       LEVER_MOVES_RAD, False, "lever angle [rad]", "switch threshold")
+    if "door_qpos" in cost and "psi_max" in cost:
+        return _Object("door", int(cost["door_qpos"]), float(cost["psi_max"]), DOOR_MOVES_RAD,
+                       True, "door angle $\\psi$ [rad]", "$\\psi_{max}$ (success)")
+    return None
+
+
+def _object_angles(obj, snapshots) -> dict:
+    """{update: (N,) the object's angle [rad]} of the snapshots that kept "qpos" (N, nq); a
+    snapshot from an older checkpoint without it is left out."""
+    return {u: np.asarray(s["qpos"])[:, obj.qpos] for u, s in snapshots.items() if "qpos" in s}
+
+
+def _onset(obj, angle) -> int | None:
+    """The first step at which the object's angle (N,) is further than obj.moves from rest."""
+    moved = angle - angle[0]
+    steps = np.flatnonzero((moved if obj.signed else np.abs(moved)) > obj.moves)
+    return int(steps[0]) if steps.size else None
+
+
+def _onset_marks(obj, angles, styles, dt) -> list:
+    """Time marks (label, t [s], style) of when the object starts to move in each snapshot."""
+    marks = []
+    for u in sorted(angles):
+        step = _onset(obj, angles[u])
+        if step is not None:
+            marks.append((f"{obj.name} moves (update {u})", step * dt, styles[u]))
+    return marks
+
+
+def _joint_limits(task) -> list | None:
+    """(D,) range (lo, hi) [rad] of each controlled joint from the model, None for a joint
+    without limits; None when the model does not say."""
+    m = task.model
+    try:
+        adr, kind, limited, rng = (np.asarray(getattr(m, k)) for k in
+                                   ("jnt_qposadr", "jnt_type", "jnt_limited", "jnt_range"))
+    except AttributeError:
+        return None
+    out = []
+    for q in task.spec.wiring.qpos_idx:
+        ids = np.flatnonzero((adr == q) & ((kind == 2) | (kind == 3)))  # mjJNT_SLIDE, mjJNT_HINGE
+        ok = ids.size and bool(limited[ids[0]])
+        out.append((float(rng[ids[0], 0]), float(rng[ids[0], 1])) if ok else None)
+    return out

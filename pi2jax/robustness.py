@@ -6,9 +6,11 @@ qd_d, K_P, K_D of a ``policy.npz`` in MuJoCo's C engine (:func:`pi2jax.replay.si
 perturbations and reports, per perturbation, how often the task still succeeds (its summary's
 "success") and the median cost, the first row being the unperturbed run.
 
-Time shifts and gain errors act on the arrays before the run (:func:`shift`, :func:`scale_gains`);
-sensor noise acts inside it (``simulate_in_c``'s ``q_noise``, ``qdot_noise``). A run is scored with the
-arrays it ran (a gain error changes the gain cost too).
+Time shifts and gain errors act on the arrays before the run (:func:`shift`, :func:`scale_gains`;
+a shift is a whole number of control steps: the default ones the nearest to SHIFTS_S, named by the
+shift they make, e.g. "shift +12 ms" at a 4 ms control step); sensor noise acts inside it
+(``simulate_in_c``'s ``q_noise``, ``qdot_noise``). A run is scored with the arrays it ran (a gain
+error changes the gain cost too).
 """
 
 from __future__ import annotations
@@ -63,14 +65,34 @@ def _percent(x: float) -> str:
     return f"{100 * x:+.0f}%"
 
 
-def default_perturbations(joint_names, trials: int = TRIALS) -> list[Perturbation]:
+def nearest_steps(shift_s: float, dt: float) -> int:
+    """The whole number of control steps of ``dt`` [s] nearest to a time shift [s], halves away
+    from zero (10 ms at dt = 4 ms: 3 steps)."""
+    x = shift_s / dt
+    return int(np.sign(x) * np.floor(abs(x) + 0.5 + 1e-9))
+
+
+def _shifts(dt: float | None) -> list[Perturbation]:
+    """The time shifts of SHIFTS_S; with ``dt``, each the nearest whole number of control steps,
+    named by the shift it makes ("shift +12 ms"), none that rounds to no step or to an earlier one's
+    steps."""
+    if dt is None:
+        return [Perturbation(f"shift {1000 * s:+.0f} ms", shift_s=s) for s in SHIFTS_S]
+    steps = [k for k in dict.fromkeys(nearest_steps(s, dt) for s in SHIFTS_S) if k != 0]
+    return [Perturbation(f"shift {round(1000 * k * dt, 3):+g} ms", shift_s=k * dt) for k in steps]
+
+
+def default_perturbations(joint_names, trials: int = TRIALS,
+                          dt: float | None = None) -> list[Perturbation]:
     """The default set: time shifts of SHIFTS_S, all-joint gain errors of GAIN_ERRORS, the
     sensor-noise levels of NOISE_LEVELS (``trials`` seeds each), and each joint's gain off by
-    JOINT_GAIN_ERROR alone. joint_names: (D,) the task's joints. The nominal run is not part of it
-    (evaluate adds it)."""
+    JOINT_GAIN_ERROR alone. joint_names: (D,) the task's joints; dt: the control step [s]: given,
+    each shift is the nearest whole number of steps (:func:`nearest_steps`), named by the shift it
+    makes, and a shift that rounds to no step, or to the steps of one before it, is left out. The
+    nominal run is not part of the set (evaluate adds it)."""
     if trials < 1:
         raise ValueError(f"trials must be >= 1, not {trials}")
-    out = [Perturbation(f"shift {1000 * s:+.0f} ms", shift_s=s) for s in SHIFTS_S]
+    out = _shifts(dt)
     out += [Perturbation(f"gains {_percent(e)}", gain_factor=1.0 + e) for e in GAIN_ERRORS]
     out += [Perturbation(f"noise q {1000 * sq:g} mrad, qdot {sqd:g} rad/s", q_noise=sq,
                          qdot_noise=sqd, trials=trials) for sq, sqd in NOISE_LEVELS]
@@ -173,11 +195,12 @@ def run_one(task, arrays, p: Perturbation, seed: int = 0) -> dict:
 
 def evaluate(task, arrays, perturbations=None, seed: int = 0, trials: int = TRIALS) -> list[dict]:
     """Re-run the policy ``arrays`` ((q_d, qd_d, kp, kd), (N, D) each) of ``task`` in MuJoCo C under
-    each perturbation (default: :func:`default_perturbations` with ``trials`` noise seeds). Returns
+    each perturbation (default: :func:`default_perturbations` with ``trials`` noise seeds, its time
+    shifts whole control steps of the task's dt). Returns
     one row per perturbation (see :func:`run_one`), the nominal (unperturbed) run first. ``seed``
     picks the sensor noise. Prints nothing."""
     if perturbations is None:
-        perturbations = default_perturbations(task.info.joint_names, trials)
+        perturbations = default_perturbations(task.info.joint_names, trials, dt=task.spec.dmp.dt)
     arrays = tuple(np.asarray(a, float) for a in arrays)
     shape = (task.spec.dmp.n_steps, task.spec.dmp.n_dofs)
     if len(arrays) != 4 or any(a.shape != shape for a in arrays):

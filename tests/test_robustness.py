@@ -207,3 +207,29 @@ def test_cli_end_to_end_on_a_trained_policy(trained_policy, tmp_path, capsys):
     custom = tmp_path / "r.json"
     assert rb.main(["--policy", str(trained_policy), "--trials", "1", "--out", str(custom)]) == 0
     assert json.loads(custom.read_text())["trials"] == 1
+
+
+def test_shifts_round_to_whole_control_steps():
+    """At dt = 4 ms, 10 ms is 2.5 control steps: the default shifts are the nearest whole steps
+    (halves away from zero), named by the shift they make, and the default set runs."""
+    from examples.planar_dwell import make_task
+    from pi2jax import iteration as it
+
+    task = make_task(duration=0.6)
+    dt = task.spec.dmp.dt
+    assert dt == 0.004
+    arrays = tuple(np.asarray(x, float) for x in it.plan(task, task.theta0))
+    ps = [p for p in rb.default_perturbations(task.info.joint_names, trials=1, dt=dt) if p.shift_s]
+    assert [p.name for p in ps] == ["shift -20 ms", "shift -12 ms", "shift +12 ms", "shift +20 ms"]
+    assert [rb.shift_steps(p.shift_s, dt) for p in ps] == [-5, -3, 3, 5]
+    assert rb.nearest_steps(0.010, 0.002) == 5 and rb.nearest_steps(-0.003, 0.002) == -2
+    rows = rb.evaluate(task, arrays, trials=1)  # the default set, as the command line runs it
+    assert [r["name"] for r in rows[:5]] == ["nominal", *(p.name for p in ps)]
+    assert rows[3]["params"]["shift_s"] == pytest.approx(0.012)
+    assert all(np.isfinite(r["median_cost"]) for r in rows)
+    late = rb.perturbed(task, arrays, ps[2])
+    np.testing.assert_array_equal(late[0][3:], arrays[0][:-3])
+    # a coarse step: shifts that round to the same steps, or to none, are left out
+    coarse = rb.default_perturbations(("a",), trials=1, dt=0.02)
+    assert [p.name for p in coarse if p.shift_s] == ["shift -20 ms", "shift +20 ms"]
+    assert not [p for p in rb.default_perturbations(("a",), trials=1, dt=0.05) if p.shift_s]

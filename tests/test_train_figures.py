@@ -1,5 +1,6 @@
-"""The CLI's figures from synthetic histories and snapshots (no training): which PNGs a switch-,
-door- or via-point-like task gets, their markers, and snapshots with and without "qpos"."""
+"""The CLI's figures (pi2jax.plots.write_figures, write_run_figures) from synthetic histories and
+snapshots (no training): which PNGs a switch-, door- or via-point-like task gets, their markers, and
+snapshots with and without "qpos"."""
 
 from types import SimpleNamespace
 
@@ -7,7 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from pi2jax import checkpoint, plots, train
+from pi2jax import checkpoint, plots
 
 N, DT = 200, 0.01
 HINGE = 3
@@ -22,15 +23,17 @@ def _model(ranges):
 
 
 def _task(names, cost, components, figures, ranges):
-    spec = SimpleNamespace(name="fake", dmp=SimpleNamespace(n_steps=N, dt=DT),
-                           components=components, joint_names=tuple(names), figures=figures,
+    spec = SimpleNamespace(dmp=SimpleNamespace(n_steps=N, dt=DT),
                            wiring=SimpleNamespace(qpos_idx=tuple(range(len(names)))))
-    return SimpleNamespace(spec=spec, hyper=SimpleNamespace(cost=cost), model=_model(ranges))
+    info = SimpleNamespace(name="fake", components=components, joint_names=tuple(names),
+                           figures=figures)
+    return SimpleNamespace(spec=spec, info=info, hyper=SimpleNamespace(cost=cost),
+                           model=_model(ranges))
 
 
 def _snapshot(d, nq, obj_qpos, onset, gain):
-    """A snapshot dict as train._snapshot keeps it; the object (qpos obj_qpos) opens from step
-    onset on (None: it never moves)."""
+    """A snapshot dict as pi2jax.recorder.snapshot keeps it; the object (qpos obj_qpos) opens
+    from step onset on (None: it never moves)."""
     t = np.arange(N) * DT
     q = np.outer(np.sin(t), np.linspace(0.2, 1.0, d))
     qpos = np.zeros((N, nq))
@@ -65,7 +68,7 @@ def door_task():
 def test_switch_figures(tmp_path, switch_task):
     snaps = {0: _snapshot(3, 4, 3, None, 0.2), 4: _snapshot(3, 4, 3, 120, 1.0),
              6: _snapshot(3, 4, 3, 100, 2.0)}
-    train._write_figures(tmp_path, switch_task, _rows("switch", [500.0, 500.0, 0.0]), snaps)
+    plots.write_figures(tmp_path, switch_task, _rows("switch", [500.0, 500.0, 0.0]), snaps)
     for png in ("learning_curve", "trajectories", "gain_schedules", "object_angle"):
         assert (tmp_path / f"{png}.png").read_bytes()[:4] == b"\x89PNG"
     assert plt.get_fignums() == []
@@ -73,7 +76,7 @@ def test_switch_figures(tmp_path, switch_task):
 
 def test_door_figures_are_readable(tmp_path, door_task):
     snaps = {0: _snapshot(7, 8, 7, None, 10.0), 6: _snapshot(7, 8, 7, 50, 30.0)}
-    train._write_figures(tmp_path, door_task, _rows("door", [3000.0, 400.0, 0.0]), snaps)
+    plots.write_figures(tmp_path, door_task, _rows("door", [3000.0, 400.0, 0.0]), snaps)
     for png in ("trajectories", "gain_schedules", "object_angle", "learning_curve"):
         assert plt.imread(tmp_path / f"{png}.png").shape[1] <= plots.MAX_WIDTH_IN * plots.DPI
 
@@ -81,44 +84,61 @@ def test_door_figures_are_readable(tmp_path, door_task):
 def test_marks_limits_and_success_of_a_door(door_task):
     snaps = {0: _snapshot(7, 8, 7, None, 10.0), 30: _snapshot(7, 8, 7, 80, 20.0),
              100: _snapshot(7, 8, 7, 50, 30.0)}
-    styles = train._snapshot_styles(sorted(snaps))
+    styles = plots._snapshot_styles(sorted(snaps))
     assert styles == {0: "thin", 30: "dashed", 100: "thick"}
-    obj = train._object(door_task.hyper.cost)
+    obj = plots._object(door_task.hyper.cost)
     assert obj.name == "door" and obj.threshold == pytest.approx(0.3)
-    angles = train._object_angles(obj, snaps)
-    marks = train._onset_marks(obj, angles, styles, DT)
+    angles = plots._object_angles(obj, snaps)
+    marks = plots._onset_marks(obj, angles, styles, DT)
     # opening 0.01 rad per step: past 0.005 rad one step after the onset
     assert marks == [("door moves (update 30)", pytest.approx(0.81), "dashed"),
                      ("door moves (update 100)", pytest.approx(0.51), "thick")]
-    assert train._joint_limits(door_task) == [(-0.8, 3.0)] * 7
+    assert plots._joint_limits(door_task) == [(-0.8, 3.0)] * 7
     history = {"cost_door": np.zeros(2)}
-    assert train._success_column(door_task.spec, history) == "cost_door"
-    assert train._success_column(door_task.spec, {}) is None
+    assert plots._success_column(door_task.info, history) == "cost_door"
+    assert plots._success_column(door_task.info, {}) is None
 
 
 def test_lever_moves_either_way_and_via_point_marks(switch_task):
-    obj = train._object(switch_task.hyper.cost)
+    obj = plots._object(switch_task.hyper.cost)
     lever = np.zeros(N)
     lever[40:] = -0.05  # the lever is pushed back: it moved
-    assert obj.name == "lever" and train._onset(obj, lever) == 40
-    assert train._onset(obj, np.full(N, 0.01)) is None
-    assert train._object({"via_step": 3}) is None
-    assert train._via_marks({"via_step": np.int32(250)}, 0.002) == [("via-point", 0.5, None)]
+    assert obj.name == "lever" and plots._onset(obj, lever) == 40
+    assert plots._onset(obj, np.full(N, 0.01)) is None
+    assert plots._object({"via_step": 3}) is None
+    assert plots._via_marks({"via_step": np.int32(250)}, 0.002) == [("via-point", 0.5, None)]
     per_joint = {"via_step": np.array([10, 20]), "via_joint": np.array([0, 1]),
                  "via_target": np.array([0.1, 0.2])}
-    assert train._via_marks(per_joint, DT) == [("via-point times", 10 * DT, None),
+    assert plots._via_marks(per_joint, DT) == [("via-point times", 10 * DT, None),
                                                ("via-point times", 20 * DT, None)]
-    assert train._via_points(per_joint, DT) == [(0, 0.1, 0.1), (1, 0.2, 0.2)]
+    assert plots._cost_via_points(per_joint, DT) == [(0, 0.1, 0.1), (1, 0.2, 0.2)]
 
 
 def test_snapshots_without_qpos_skip_the_object_angle(tmp_path, switch_task):
     old = {u: {k: v for k, v in _snapshot(3, 4, 3, 100, 1.0).items() if k != "qpos"}
            for u in (0, 6)}
-    train._write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0]), old)
+    plots.write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0]), old)
     assert (tmp_path / "trajectories.png").exists() and not (tmp_path / "object_angle.png").exists()
     mixed = {**old, 8: _snapshot(3, 4, 3, 100, 1.0)}
-    train._write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0, 0.0]), mixed)
+    plots.write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0, 0.0]), mixed)
     assert (tmp_path / "object_angle.png").exists()
+
+
+def test_run_figures_of_one_and_of_several_learners(tmp_path, switch_task):
+    snaps = {0: _snapshot(3, 4, 3, None, 0.2), 2: _snapshot(3, 4, 3, 100, 1.0)}
+    rows = _rows("switch", [500.0, 200.0, 0.0])
+    plots.write_run_figures(tmp_path, [tmp_path], switch_task, [rows], [snaps], [0])
+    assert {p.name for p in tmp_path.glob("*.png")} == {
+        "learning_curve.png", "trajectories.png", "gain_schedules.png", "object_angle.png"}
+    out = tmp_path / "seeds"
+    dirs = [out / "seed_3", out / "seed_4"]
+    for d in dirs:
+        d.mkdir(parents=True)
+    plots.write_run_figures(out, dirs, switch_task, [rows, rows[:2]], [snaps, snaps], [3, 4])
+    assert [p.name for p in out.glob("*.png")] == ["learning_curve.png"]  # median and quartiles
+    for d in dirs:
+        assert (d / "learning_curve.png").exists() and (d / "trajectories.png").exists()
+    assert plt.get_fignums() == []
 
 
 @pytest.mark.parametrize("with_qpos", [True, False])
