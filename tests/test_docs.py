@@ -249,8 +249,11 @@ def test_command_is_accepted(path, line, cmd):
 
 
 def _env() -> dict:
+    """The environment of the documents' commands: the repository importable, and ``python`` the
+    interpreter running the tests (its virtual environment's, even when it is not activated)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
+    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
     return env
 
 

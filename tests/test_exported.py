@@ -2,6 +2,7 @@
 
 import jax
 import numpy as np
+import pytest
 
 from pi2jax import exported
 from pi2jax import iteration as it
@@ -17,6 +18,7 @@ def _three_updates(step, task):
     return jax.device_get((state, metrics.cost))
 
 
+@pytest.mark.slow  # full tier: a start-up optimisation
 def test_a_loaded_iteration_equals_the_traced_one_and_a_bad_cache_is_rebuilt(tmp_path):
     task = make_task("examples.planar_dwell:make_task", duration=0.2)
     mesh = rollout_mesh(task.spec.n_rollouts + 1)

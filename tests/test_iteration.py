@@ -172,6 +172,7 @@ def test_vmap_over_hyperparameters_is_one_compiled_call(phantom_task):
         np.testing.assert_allclose(np.asarray(m.cost[i]), np.asarray(ms.cost), rtol=2e-4)
 
 
+@pytest.mark.slow  # full tier: an option
 def test_bounded_gain_weights_stay_in_bounds():
     base = make_task("phantom_viapoint")
     task = base.replace(spec=base.spec.replace(bound_gain_weights=True))

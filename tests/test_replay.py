@@ -90,6 +90,7 @@ def test_render_writes_a_gif_or_says_why_not(tmp_path, capsys):
     assert "give a file name ending in .gif" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # full tier: the same errors in-process in the default tier
 def test_bad_policy_in_a_real_process(tmp_path):
     r = run("pi2jax.replay", "--policy", str(tmp_path / "missing.npz"))
     assert r.returncode == 2 and r.stderr.startswith("python -m pi2jax.replay: error: cannot read --policy")

@@ -44,7 +44,7 @@ def test_resume_equals_the_uninterrupted_run(tmp_path, capsys):
     assert history(again) == history(straight) and same_policy(again, straight)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [pytest.param(signal.SIGINT, marks=pytest.mark.slow), signal.SIGTERM])
 def test_a_signal_stops_after_the_update_and_the_run_resumes(tmp_path, sig):
     out = tmp_path / "run"
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}

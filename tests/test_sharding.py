@@ -44,6 +44,7 @@ def test_compiled_iteration_equals_jit_iteration(phantom_task):
     np.testing.assert_allclose(np.asarray(s1.theta["traj"]), np.asarray(s0.theta["traj"]), rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow  # full tier: CompiledIteration equals jit_iteration in the default tier
 def test_compiled_iteration_takes_back_its_own_state_with_elites():
     """The state a sharded call returns (elites included) is the next call's input."""
     task = make_task("phantom_viapoint", n_rollouts=3, n_elite=2)

@@ -8,7 +8,8 @@ from pi2jax import iteration as it
 from pi2jax.tasks import TASKS, make_task
 
 
-@pytest.mark.parametrize("name", sorted(TASKS))
+@pytest.mark.parametrize("name", [  # the Phantom in the default tier; the other tasks in the full tier
+    name if name == "phantom_viapoint" else pytest.param(name, marks=pytest.mark.slow) for name in sorted(TASKS)])
 def test_task_builds_and_its_initial_cost_is_the_sum_of_its_components(name):
     task = make_task(name)
     spec, info = task.spec, task.info

@@ -12,6 +12,7 @@ from benchmarks import throughput
 from pi2jax.rollout import rollout
 
 
+@pytest.mark.slow  # full tier: a benchmark tool
 def test_numpy_loop_and_c_floor_run_the_same_rollouts_as_mjx(phantom_task):
     task = phantom_task.replace(spec=phantom_task.spec.replace(n_rollouts=2))
     plans = throughput.sample_plans(task)

@@ -33,6 +33,7 @@ def run_cli(args, capsys):
     return code, capsys.readouterr().err
 
 
+@pytest.mark.slow  # full tier: the CLI, resume and replay have their own tests
 def test_a_user_task_trains_resumes_and_replays(tmp_path, capsys):
     out = tmp_path / "dwell"
     code, err = run_cli(["--task", DWELL, "--updates", "2", "--out", str(out), "--checkpoint-every", "1"], capsys)
@@ -111,6 +112,7 @@ RIGGED = """
 """
 
 
+@pytest.mark.slow  # full tier: failed roll-outs: test_iteration.py
 def test_diverging_rollouts_are_counted_and_never_reach_the_policy(tmp_path, monkeypatch, capsys):
     name = user_module(tmp_path, monkeypatch, "rigged_dwell", RIGGED)
     out = tmp_path / "rigged"
