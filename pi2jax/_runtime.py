@@ -7,7 +7,7 @@ Two settings matter for MJX on a CPU (docs/design.md):
 - ``xla_cpu_use_fusion_emitters=False``: with XLA's default CPU emitters a vmapped 7-DOF kinematic
   chain did not finish compiling in 17 minutes on a 2-core CPU (LLVM register allocation of one huge
   fusion); without them it compiles in seconds and the 3-DOF arm runs 1.2-1.8x faster. pi2jax's own
-  jit-compiled functions pass it as a compile option (:data:`CPU_COMPILER_OPTIONS`), which touches
+  jit-compiled functions pass it as a compile option (:func:`compiler_options`), which touches
   nothing else; :func:`configure_cpu` also puts it in ``XLA_FLAGS`` for the functions you jit.
 - one JAX CPU device per core, so that the K roll-outs can be split over the cores
   (pi2jax/sharding.py): MJX on one CPU device uses about 1.3 cores.
@@ -16,8 +16,10 @@ Two settings matter for MJX on a CPU (docs/design.md):
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import os
+import re
 from typing import NamedTuple
 
 FUSION_EMITTERS = "xla_cpu_use_fusion_emitters"
@@ -33,14 +35,33 @@ def compiler_options() -> dict:
     return {} if FUSION_EMITTERS in _user_xla_flags() else {FUSION_EMITTERS: False}
 
 
-CPU_COMPILER_OPTIONS = {FUSION_EMITTERS: False}
+class _Jit:
+    """``jax.jit(fun, compiler_options=compiler_options(), **kwargs)``, made at the first use, so that
+    an ``XLA_FLAGS`` set after importing pi2jax (by :func:`configure_cpu` or by you) is still read."""
+
+    def __init__(self, fun, kwargs):
+        self._fun, self._kwargs, self._jitted = fun, kwargs, None
+        functools.update_wrapper(self, fun)
+
+    def _get(self):
+        if self._jitted is None:
+            import jax
+
+            self._jitted = jax.jit(self._fun, compiler_options=compiler_options() or None, **self._kwargs)
+        return self._jitted
+
+    def __call__(self, *args, **kwargs):
+        return self._get()(*args, **kwargs)
+
+    def __getattr__(self, name):  # lower, trace, eval_shape, _cache_size, ...
+        return getattr(self._get(), name)
 
 
-def jit(fun, **kwargs):
-    """``jax.jit`` with :func:`compiler_options` (read when the function is made)."""
-    import jax
-
-    return jax.jit(fun, compiler_options=compiler_options() or None, **kwargs)
+def jit(fun=None, **kwargs):
+    """pi2jax's ``jax.jit``: with :func:`compiler_options`, read at the first call."""
+    if fun is None:
+        return functools.partial(jit, **kwargs)
+    return _Jit(fun, kwargs)
 
 
 class CpuSettings(NamedTuple):
@@ -68,10 +89,11 @@ def configure_cpu(devices: int | None = None) -> CpuSettings:
     fusion emitters off in ``XLA_FLAGS``. Call it once, first, before JAX runs anything: the CLI,
     the benchmarks and the tests do.
 
-    It never overrides a choice already made: a ``JAX_NUM_CPU_DEVICES`` in the environment or a
-    ``jax_num_cpu_devices`` set in ``jax.config`` keeps its device count, and an ``XLA_FLAGS`` that
-    mentions the fusion emitters keeps its value. Raises RuntimeError (one line) once JAX has
-    started, when these can no longer change. The device count goes to ``jax.config`` (this
+    It never overrides a choice already made: a ``JAX_NUM_CPU_DEVICES`` in the environment, a
+    ``jax_num_cpu_devices`` set in ``jax.config`` or an ``--xla_force_host_platform_device_count`` in
+    ``XLA_FLAGS`` keeps its device count, and an ``XLA_FLAGS`` that mentions the fusion emitters
+    keeps its value. Raises RuntimeError (one line) once JAX has started, when these can no longer
+    change. The device count goes to ``jax.config`` (this
     process only); the flag to ``XLA_FLAGS``, which child processes inherit.
     """
     if devices is not None and (not isinstance(devices, int) or devices < 1):
@@ -90,11 +112,15 @@ def configure_cpu(devices: int | None = None) -> CpuSettings:
         flags = f"{flags} --{FUSION_EMITTERS}=false".strip()
         os.environ["XLA_FLAGS"] = flags
         changed.append("XLA_FLAGS")
+    forced = re.search(r"--xla_force_host_platform_device_count=(\d+)", flags)
     configured = int(jax.config.jax_num_cpu_devices)
-    if env is not None:
-        n = int(env)
-    elif configured > 0:
+    if configured > 0:  # set in jax.config, or JAX_NUM_CPU_DEVICES read when jax was imported
         n = configured
+    elif env is not None:  # set after jax was imported, which read the environment before: apply it
+        n = int(env)
+        jax.config.update("jax_num_cpu_devices", n)
+    elif forced:  # the user's XLA flag, which jax_num_cpu_devices would override
+        n = int(forced.group(1))
     else:
         n = devices or os.cpu_count() or 1
         jax.config.update("jax_num_cpu_devices", n)

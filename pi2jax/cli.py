@@ -32,8 +32,9 @@ def bounded_int(minimum: int, maximum: int | None = None):
 
 
 def error(prog: str, message: str) -> int:
-    """Print ``prog: error: message`` on stderr; returns the exit status 2."""
-    print(f"{prog}: error: {message}", file=sys.stderr)
+    """Print ``prog: error: message`` on stderr, on one line (a message's first); returns 2."""
+    lines = str(message).strip().splitlines()
+    print(f"{prog}: error: {lines[0] if lines else 'failed'}", file=sys.stderr)
     return 2
 
 

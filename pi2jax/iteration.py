@@ -111,16 +111,19 @@ def roll_out(task: Task, params: dict):
     return p, record, step, terminal
 
 
-def _totals(step: dict, terminal: dict):
-    n = next(iter(step.values())).shape[-1]
-    q = sum(step.values()) if step else jnp.zeros((n,))
-    phi = sum(terminal.values()) if terminal else jnp.zeros(q.shape[:-1])
+def _totals(step: dict, terminal: dict, n_steps: int):
+    """Per-step cost q (..., N) and terminal cost phi (...) summed over the terms; either dict may be
+    empty (a cost of terminal terms only, or of step terms only)."""
+    batch = next(iter(step.values())).shape[:-1] if step else next(iter(terminal.values())).shape
+    dtype = next(iter((step or terminal).values())).dtype
+    q = sum(step.values()) if step else jnp.zeros((*batch, n_steps), dtype)
+    phi = sum(terminal.values()) if terminal else jnp.zeros(batch, dtype)
     return q, phi
 
 
 def _evaluation(p: Plan, record: Record, step: dict, terminal: dict) -> Evaluation:
     components = {k: jnp.sum(v) for k, v in step.items()} | dict(terminal)
-    q, phi = _totals(step, terminal)
+    q, phi = _totals(step, terminal, p.q_d.shape[-2])
     return Evaluation(jnp.sum(q) + phi, components, p, record)
 
 
@@ -184,7 +187,7 @@ def iteration(task: Task, state: LearnerState, key: jax.Array, mesh: jax.shardin
     terminal = {k: v[:n_new] for k, v in terminal_all.items()}
     last = lambda tree: jax.tree.map(lambda x: x[n_new], tree)  # noqa: E731
     evaluation = _evaluation(last(plans), last(records), last(step_all), last(terminal_all))
-    q_new, phi_new = _totals(step, terminal)
+    q_new, phi_new = _totals(step, terminal, spec.dmp.n_steps)
 
     # New roll-outs first, then the elites of the previous update.
     basis, activations = policy_basis(task)

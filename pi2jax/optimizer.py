@@ -21,6 +21,7 @@ The update is :func:`pi2jax.pi2.update_with_elites`, the same core that
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -87,6 +88,16 @@ def _as_matrix(leaf):
     return leaf.reshape(math.prod(leaf.shape[:-1]), leaf.shape[-1])
 
 
+def _count(value, name: str) -> int:
+    """An integer setting (Python or NumPy integer, not a bool) as an int; ValueError otherwise."""
+    if isinstance(value, bool):
+        raise ValueError(f"pi2: {name} must be an integer, got {value!r}")
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise ValueError(f"pi2: {name} must be an integer, got {value!r}") from None
+
+
 def pi2(basis, activations=None, *, n_rollouts: int, n_elite: int = 0, noise_per_step: bool = False) -> PI2:
     """Build PI² (Table 1) for a policy a_t = g_t^T theta with N time steps.
 
@@ -97,9 +108,10 @@ def pi2(basis, activations=None, *, n_rollouts: int, n_elite: int = 0, noise_per
     noise_per_step: a new eps at every time step (samples get an N axis after K) instead of one per
     roll-out. Raises ValueError (one line) on bad settings.
     """
-    if not isinstance(n_rollouts, int) or n_rollouts < 2:
+    n_rollouts, n_elite = _count(n_rollouts, "n_rollouts"), _count(n_elite, "n_elite")
+    if n_rollouts < 2:
         raise ValueError(f"pi2: n_rollouts must be an integer >= 2, got {n_rollouts!r}")
-    if not isinstance(n_elite, int) or not 0 <= n_elite <= n_rollouts:
+    if not 0 <= n_elite <= n_rollouts:
         raise ValueError(f"pi2: n_elite must be an integer in [0, n_rollouts = {n_rollouts}], got {n_elite!r}")
     activations = basis if activations is None else activations
     for label, tree in (("basis", basis), ("activations", activations)):
@@ -119,6 +131,8 @@ def pi2(basis, activations=None, *, n_rollouts: int, n_elite: int = 0, noise_per
 
     def check_theta(theta):
         for path, leaf in jax.tree_util.tree_leaves_with_path(theta):
+            if not jnp.issubdtype(jnp.result_type(leaf), jnp.floating):
+                raise ValueError(f"pi2: theta{jax.tree_util.keystr(path)} must be floating point, got {jnp.result_type(leaf)}")
             if jnp.ndim(leaf) not in (1, 2):
                 raise ValueError(f"pi2: theta{jax.tree_util.keystr(path)} must be (B,) or (D, B), got shape {jnp.shape(leaf)}")
         for (path, leaf), g in zip(jax.tree_util.tree_leaves_with_path(theta), jax.tree.leaves(per_leaf(basis, theta, "basis"))):
@@ -132,7 +146,7 @@ def pi2(basis, activations=None, *, n_rollouts: int, n_elite: int = 0, noise_per
     def init(theta) -> PI2State:
         theta = jax.tree.map(jnp.asarray, theta)
         check_theta(theta)
-        dtype = jax.tree.leaves(theta)[0].dtype
+        dtype = jnp.result_type(*jax.tree.leaves(theta))
         empty = no_elites({}, n_elite, n_steps, dtype)
         elites = empty._replace(samples=jax.tree.map(lambda x: jnp.zeros((n_elite, *sample_shape(x)), dtype), theta))
         best = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, sample_shape(leaf)), theta)
@@ -172,7 +186,7 @@ def pi2(basis, activations=None, *, n_rollouts: int, n_elite: int = 0, noise_per
         costs: (K, N) per-step costs q_t; terminal_costs: (K,) phi_N, or None for zeros."""
         theta = state.mean
         check_tell(samples, costs, terminal_costs, theta)
-        dtype = jax.tree.leaves(theta)[0].dtype
+        dtype = jnp.result_type(*jax.tree.leaves(theta))
         costs = jnp.asarray(costs, dtype)
         phi = jnp.zeros((n_rollouts,), dtype) if terminal_costs is None else jnp.asarray(terminal_costs, dtype)
         leaves, treedef = jax.tree.flatten(theta)

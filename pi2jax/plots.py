@@ -1,7 +1,8 @@
 """Figures in the style of Buchli et al. (2011), "Learning Variable Impedance Control".
 
-This is the only module of :mod:`pi2jax` that imports matplotlib. It selects the
-non-interactive ``Agg`` backend before pyplot is imported, takes plain NumPy
+This is the only module of :mod:`pi2jax` that imports matplotlib. It draws on
+:class:`matplotlib.figure.Figure` objects of its own, without pyplot, so importing it
+changes no matplotlib setting (no backend switch); it takes plain NumPy
 arrays (no JAX), validates array shapes before drawing anything, writes PNG
 files at 120 dpi, at most :data:`MAX_WIDTH_IN` inches wide (at most four panels
 per row), and closes every figure it creates. Each function returns the (closed)
@@ -43,10 +44,6 @@ from pathlib import Path
 from typing import NamedTuple
 
 import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -241,14 +238,10 @@ def _limits(limits, d: int) -> list[tuple[float, float] | None]:
 @contextmanager
 def _figure(path: str | os.PathLike, width_in: float, height_in: float) -> Iterator[Figure]:
     """A constrained-layout figure under :data:`RC`, saved to path and closed on exit."""
-    with plt.rc_context(RC):
-        fig = plt.figure(figsize=(min(width_in, MAX_WIDTH_IN), height_in), dpi=DPI,
-                         layout="constrained")
-        try:
-            yield fig
-            _save(fig, path)
-        finally:
-            plt.close(fig)
+    with matplotlib.rc_context(RC):
+        fig = Figure(figsize=(min(width_in, MAX_WIDTH_IN), height_in), dpi=DPI, layout="constrained")
+        yield fig
+        _save(fig, path)  # a pyplot-free Figure: nothing to close, garbage-collected like any object
 
 
 def _save(fig, path: str | os.PathLike) -> None:
@@ -365,7 +358,7 @@ def _draw_log_panel(ax, xs, cols, components, marker) -> None:
     v = _positive(cols["cost"])
     ax.plot(xs, v, color="black", linewidth=1.8, marker=marker, markersize=3,
             label="total" if np.any(np.isfinite(v)) else "total (all $\\leq$ 0)")
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     anything = np.any(np.isfinite(v))
     for i, c in enumerate(components):
         v = _positive(cols[f"cost_{c}"])

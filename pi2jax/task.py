@@ -105,15 +105,16 @@ class Hyper(NamedTuple):
     cost: dict
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays inside: compared by identity, as pytrees of arrays are
 class Task:
     """spec: TaskSpec (static); model: mjx.Model; data: mjx.Data at the start state;
     hyper: Hyper; theta0: {"traj": (D, B), "gain": (D, B_K)} the initial policy; info: TaskInfo.
 
     A pytree: model, data, hyper and theta0 are its leaves, spec is static. info travels with the
     task through every tree operation but is not part of a compiled function's identity: two tasks
-    that differ only in info run the same compiled function (a task a jitted function returns
-    carries the info of the call that compiled it).
+    that differ only in info run the same compiled function. The price: a task that your own jitted
+    function returns carries the info of the call that compiled it, and ``jax.tree.map(f, a, b)``
+    keeps ``a``'s; pi2jax's jitted functions return states and metrics, never tasks.
     """
 
     spec: TaskSpec

@@ -1,6 +1,8 @@
-"""Tests for pi2jax.plots (matplotlib figures, Agg backend, PNG output)."""
+"""Tests for pi2jax.plots (matplotlib figures without pyplot, PNG output)."""
 
-import matplotlib
+import subprocess
+import sys
+
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -47,8 +49,15 @@ def history():
             "cost_gain": gain, "cost_acc": np.zeros(u.size)}
 
 
-def test_agg_backend():
-    assert matplotlib.get_backend().lower() == "agg"
+def test_importing_and_drawing_changes_no_matplotlib_setting(tmp_path):
+    """No backend switch and no pyplot: a notebook's inline backend stays as it was."""
+    code = ("import sys, numpy as np, matplotlib; before = matplotlib.rcParams._get_backend_or_none(); "
+            "import pi2jax.plots as p; "
+            f"p.learning_curve({{'update': np.arange(3), 'cost': np.ones(3)}}, {str(tmp_path / 'c.png')!r}); "
+            "print(matplotlib.rcParams._get_backend_or_none() == before, 'matplotlib.pyplot' in sys.modules)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == ["True", "False"] and (tmp_path / "c.png").is_file()
 
 
 @pytest.mark.parametrize("x", ["update", "rollouts"])

@@ -59,6 +59,15 @@ def test_configure_cpu_keeps_what_the_user_set():
     assert out == ["2 ('XLA_FLAGS',)"]
 
 
+def test_configure_cpu_keeps_a_device_count_given_late_or_as_an_xla_flag():
+    out = _python("import jax, pi2jax; s = pi2jax.configure_cpu(); print(jax.device_count(), s.devices)",
+                  XLA_FLAGS="--xla_force_host_platform_device_count=3")
+    assert out == ["3 3"]
+    out = _python("import os, jax, pi2jax; os.environ['JAX_NUM_CPU_DEVICES'] = '3'; s = pi2jax.configure_cpu(); "
+                  "print(jax.device_count(), s.devices)")
+    assert out == ["3 3"]
+
+
 def test_configure_cpu_refuses_once_jax_started():
     out = _python("import jax, pi2jax; jax.numpy.zeros(1)\n"
                   "try:\n    pi2jax.configure_cpu()\nexcept RuntimeError as e:\n    print(e)\nprint(jax.device_count())")
@@ -69,14 +78,18 @@ def test_configure_cpu_refuses_once_jax_started():
 
 
 def test_the_library_compiles_with_the_safe_option_without_configure_cpu():
-    """The library's jits carry the fusion-emitter option themselves; a user's XLA_FLAGS choice wins."""
+    """The library's jits carry the fusion-emitter option themselves, read at their first call (not
+    at import); a user's XLA_FLAGS choice wins."""
     from pi2jax import _runtime
 
     assert _runtime.compiler_options() == ({} if "xla_cpu_use_fusion_emitters" in os.environ.get("XLA_FLAGS", "")
                                           else {"xla_cpu_use_fusion_emitters": False})
-    out = _python("from pi2jax import _runtime; print(_runtime.compiler_options())",
-                  XLA_FLAGS="--xla_cpu_use_fusion_emitters=true")
-    assert out == ["{}"]
+    out = _python("import os; from pi2jax import _runtime, learning; "
+                  "os.environ['XLA_FLAGS'] = '--xla_cpu_use_fusion_emitters=true'; "
+                  "print(_runtime.compiler_options(), learning.jit_learn._jitted is None)")
+    assert out == ["{} True"]  # jit_learn is made at its first call, with the flags of then
+    f = _runtime.jit(lambda x: x + 1)
+    assert int(f(1)) == 2 and f._cache_size() == 1 and f.__name__ == "<lambda>"
 
 
 def test_only_the_runtime_module_sets_xla_flags():

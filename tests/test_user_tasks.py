@@ -4,6 +4,7 @@ import csv
 import json
 import textwrap
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -249,7 +250,7 @@ BAD = {
     "terminal_cost_shape": (changed(cost_fn="COST").replace("'COST'", "long_terminal"),
                             "terminal cost 'end' has shape (250,), expected ()"),
     "cost_crashes": (changed(cost_fn="COST").replace("'COST'", "bad_key"),
-                     "the cost function failed on a roll-out's record: KeyError: 'no_such_parameter'"),
+                     "KeyError: 'no_such_parameter'"),
     "not_a_task": ("def make_task():\n    return 42\n", "make_task() returned int, not a pi2jax Task"),
     "crashes": ("def make_task():\n    return {}['x']\n", "failed to build: KeyError"),
     "no_function": ("x = 1\n", "has no function make_task"),
@@ -279,3 +280,27 @@ def test_bad_user_tasks_are_one_line_errors_and_write_nothing(tmp_path, monkeypa
 def test_more_bad_arguments(tmp_path, capsys, args, message):
     code, err = run_cli([*args, "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_the_cost_check_keeps_dt_a_python_number(tmp_path, monkeypatch):
+    """The contract check runs the cost function as the iteration does: dt a Python float, so a
+    cost that slices by it builds; a failure says where in the cost function it happened."""
+    from examples import planar_dwell
+    from pi2jax.tasks import build
+
+    def window(record, plan, cost, dt):
+        k = round(0.1 / dt)  # a step count from dt: needs dt static
+        return {"late": jnp.sum(record.qdot[-k:] ** 2) * jnp.ones(record.q.shape[0]) / k}, {}
+
+    settings = dict(name="window", xml=planar_dwell.MJCF, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
+                    duration=1.0, dt=0.004, cost={}, initial_gains=1.0, k_min=0.0, k_max=1.0,
+                    sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
+    task = build.make(cost_fn=window, **settings)
+    assert task.info.components == ("late",)
+
+    def broken(record, plan, cost, dt):
+        return {"x": record.q[:, 0] * cost["missing"]}, {}
+
+    with pytest.raises(ValueError, match=r"failed on a roll-out's record at .*test_user_tasks.py:\d+: KeyError") as err:
+        build.make(cost_fn=broken, **settings)
+    assert "\n" not in str(err.value)

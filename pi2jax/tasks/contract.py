@@ -25,6 +25,14 @@ def _abstract_rollout(task) -> tuple[Record, Plan]:
     return record, Plan(q_d=s(n, d), qd_d=s(n, d), kp=s(n, d), kd=s(n, d))
 
 
+def _where(err: Exception) -> str:
+    """" at FILE:LINE" of the innermost frame of the traceback outside JAX, or ""."""
+    import traceback
+
+    frames = [f for f in traceback.extract_tb(err.__traceback__) if "/jax/" not in f.filename]
+    return f" at {frames[-1].filename}:{frames[-1].lineno}" if frames else ""
+
+
 def _first_line(err: Exception) -> str:
     text = str(err).strip().splitlines()
     return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
@@ -39,10 +47,12 @@ def cost_terms(task, name: str | None = None) -> tuple[tuple[str, ...], tuple[st
     name = name or task.info.name
     n = task.spec.dmp.n_steps
     record, plan = _abstract_rollout(task)
+    dt = task.spec.dmp.dt  # a Python float, as in the iteration: static, not traced
     try:
-        out = jax.eval_shape(task.spec.cost_fn, record, plan, task.hyper.cost, task.spec.dmp.dt)
+        out = jax.eval_shape(lambda r, p, c: task.spec.cost_fn(r, p, c, dt), record, plan, task.hyper.cost)
     except Exception as err:  # the user's function failed while tracing: where, in one line
-        raise ValueError(f"{name}: the cost function failed on a roll-out's record: {_first_line(err)}") from None
+        raise ValueError(f"{name}: the cost function failed on a roll-out's record{_where(err)}: "
+                         f"{_first_line(err)}") from None
     if not (isinstance(out, tuple) and len(out) == 2 and all(isinstance(x, dict) for x in out)):
         raise ValueError(f"{name}: the cost function must return (step_costs {{name: (N,)}}, "
                          f"terminal_costs {{name: ()}}), got {type(out).__name__}")

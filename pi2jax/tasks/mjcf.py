@@ -50,6 +50,8 @@ def load(path, joint_names, site_names=(), *, n_substeps=1, feedforward="none"):
         limit = np.inf
         if m.actuator_ctrllimited[a]:
             limit = min(limit, float(np.max(np.abs(m.actuator_ctrlrange[a]))))
+        if m.actuator_forcelimited[a]:  # MuJoCo clips the actuator's force as well
+            limit = min(limit, float(np.max(np.abs(m.actuator_forcerange[a]))))
         if m.jnt_actfrclimited[j]:
             limit = min(limit, float(np.max(np.abs(m.jnt_actfrcrange[j]))))
         limits.append(limit if np.isfinite(limit) else 1e6)
