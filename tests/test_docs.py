@@ -11,7 +11,9 @@
 - Plain ``` blocks are output samples and usage lines; they must not look like commands, and the
   usage lines must be what the parsers print.
 
-The executing tests of a file whose blocks take more than about 30 s are marked ``slow``.
+The executing tests of a file whose blocks take more than about 30 s are in the full tier, in files
+of their own (tests/test_docs_library.py, tests/test_docs_commands.py) so that the two test
+processes share them out.
 """
 
 from __future__ import annotations
@@ -257,16 +259,11 @@ def _env() -> dict:
     return env
 
 
-def _marked(paths, slow):
-    return [pytest.param(p, marks=pytest.mark.slow) if p in slow else p for p in paths]
-
-
 RUN_FILES = [p for p in FILES
              if any(how_checked(c) is None for q, _, c in all_commands() if q == p)]
 
 
-@pytest.mark.parametrize("path", _marked(RUN_FILES, SLOW_COMMANDS))
-def test_commands_run(path, tmp_path):
+def run_commands(path, tmp_path):
     """The file's quick commands, in order, as written, in a temporary directory holding a copy of
     the repository's docs/ (committed policies), with the repository on PYTHONPATH."""
     shutil.copytree(ROOT / "docs", tmp_path / "docs")
@@ -277,6 +274,13 @@ def test_commands_run(path, tmp_path):
                              text=True, timeout=900)
         assert run.returncode == 0, (f"{path}:{line}: {cmd}\nexit {run.returncode}\n"
                                      f"{run.stdout[-3000:]}\n{run.stderr[-3000:]}")
+
+
+# The files whose commands take long run in tests/test_docs_commands.py (the full tier): a file of
+# their own, so that the test processes share them out.
+@pytest.mark.parametrize("path", [p for p in RUN_FILES if p not in SLOW_COMMANDS])
+def test_commands_run(path, tmp_path):
+    run_commands(path, tmp_path)
 
 
 RUNNER = """
@@ -295,12 +299,17 @@ for line, code in blocks:
 PY_FILES = [p for p in FILES if any(b.lang == "python" for b in blocks(p))]
 
 
-@pytest.mark.parametrize("path", _marked(PY_FILES, SLOW_PYTHON))
-def test_python_blocks_run(path):
+def run_python_blocks(path):
     code = [(b.line, b.text) for b in blocks(path) if b.lang == "python"]
     run = subprocess.run([sys.executable, "-c", RUNNER, path, json.dumps(code)], cwd=ROOT,
                          env=_env(), capture_output=True, text=True, timeout=1800)
     assert run.returncode == 0, f"{run.stderr[-6000:]}\n{run.stdout[-2000:]}"
+
+
+# The files whose blocks take long run in tests/test_docs_library.py (the full tier).
+@pytest.mark.parametrize("path", [p for p in PY_FILES if p not in SLOW_PYTHON])
+def test_python_blocks_run(path):
+    run_python_blocks(path)
 
 
 def test_links_resolve():
@@ -315,11 +324,17 @@ def test_links_resolve():
             assert (ROOT / path).parent.joinpath(file).exists(), f"{path}: broken link {target}"
 
 
-def test_documents_speak_of_the_project_only():
+def test_the_project_speaks_of_itself_only():
+    """No issue numbers, "targets", "MISSED", design notes or paths from outside the repository, in
+    the documents or in any source, model or configuration file."""
     banned = re.compile(r"(?i:\bissue #?\d+|\btargets\b)|\bMISSED\b|\bDESIGN\.md"
                         r"|/work/|/tmp/|/home/")
-    for path in [*FILES, "REPRODUCTION.md"]:
-        for n, line in enumerate((ROOT / path).read_text().splitlines(), 1):
+    sources = [p for folder in ("pi2jax", "benchmarks", "tests", "examples", "robots", ".ci")
+               for p in sorted((ROOT / folder).rglob("*")) if p.is_file() and p.suffix in (".py", ".xml", ".md", "")]
+    paths = [*FILES, "REPRODUCTION.md", "pyproject.toml",
+             *(str(p.relative_to(ROOT)) for p in sources if p.name != "test_docs.py")]
+    for path in paths:
+        for n, line in enumerate((ROOT / path).read_text(errors="replace").splitlines(), 1):
             assert not banned.search(line), f"{path}:{n}: {line.strip()}"
 
 

@@ -19,10 +19,10 @@ def run(module, *args):
     return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, env=env, timeout=600)
 
 
-# the Phantom in the default tier; the other tasks in the full tier (--full)
-@pytest.mark.parametrize("name", ["phantom_viapoint"] + [
-    pytest.param(name, marks=pytest.mark.slow) for name in ("kuka_viapoint", "phantom_switch", "cbi_door")
-])
+# The whole path, train CLI then replay CLI: the Phantom in the default tier, the door (contact) in the
+# full tier. Every task's committed seed-0 policy is replayed in C against its summary.json in
+# tests/test_reproduction.py.
+@pytest.mark.parametrize("name", ["phantom_viapoint", pytest.param("cbi_door", marks=pytest.mark.slow)])
 def test_replayed_cost_is_within_10_percent_of_mjx(tmp_path, capsys, name):
     from pi2jax import train
 
