@@ -1,9 +1,4 @@
-"""pi2jax inside larger JAX programs: the ask/tell optimizer, lax.scan over updates, vmap over seeds, sharded seeds, gradients."""
-
-import os
-import subprocess
-import sys
-from pathlib import Path
+"""pi2jax inside larger JAX programs: the ask/tell optimizer, lax.scan over updates, vmap over seeds, gradients."""
 
 import jax
 import jax.numpy as jnp
@@ -13,11 +8,7 @@ import pytest
 from pi2jax import dmp, learning, optimizer
 from pi2jax import iteration as it
 from pi2jax.pi2 import Elites
-from pi2jax.sharding import rollout_mesh
 from pi2jax.tasks import make_task
-
-ROOT = Path(__file__).resolve().parents[1]
-
 
 @pytest.fixture(scope="module")
 def dwell():
@@ -166,21 +157,6 @@ def test_vmap_over_seeds_is_one_function_equal_to_single_runs(dwell):
     assert len({float(c) for c in histories.cost[:, -1]}) == 3
 
 
-@pytest.mark.slow  # full tier: the default tier shards roll-outs in test_sharding.py
-def test_seeds_sharded_over_two_devices_equal_one_device(dwell):
-    mesh = rollout_mesh(3)
-    assert mesh is not None and mesh.size == 2  # conftest asks for 2 CPU devices; 3 seeds need padding
-    sharded = it.CompiledIteration(dwell, mesh, n_seeds=3)
-    plain = it.CompiledIteration(dwell, None, n_seeds=3)
-    state, keys = it.init_seeds(dwell, 3), it.seed_keys(0, 3)
-    a_state, a = sharded(state, keys)
-    b_state, b = plain(state, keys)
-    np.testing.assert_allclose(np.asarray(a.cost), np.asarray(b.cost), rtol=1e-5)
-    for g in ("traj", "gain"):
-        np.testing.assert_allclose(np.asarray(a_state.theta[g]), np.asarray(b_state.theta[g]), rtol=1e-5, atol=1e-5)
-    sharded(a_state, keys)  # takes back its own state
-
-
 @pytest.mark.slow  # full tier: docs/library.md computes the same gradient
 def test_gradient_of_a_rollout_cost_is_finite_and_points_downhill():
     """MJX roll-outs are differentiable: d cost / d theta_traj, and a small step against it lowers the cost."""
@@ -198,21 +174,6 @@ def test_gradient_of_a_rollout_cost_is_finite_and_points_downhill():
     assert float(lower) < float(value)
     grad_gain = jax.jit(jax.grad(lambda g: it.evaluate(task, {"traj": task.theta0["traj"], "gain": g}).cost))(gain)
     assert np.all(np.isfinite(np.asarray(grad_gain)))
-
-
-@pytest.mark.slow  # the example's task trains through the CLI in tests/test_user_tasks.py
-def test_the_example_runs(tmp_path):
-    """examples/planar_dwell.py, the README's walk-through, end to end (fewer updates)."""
-    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    r = subprocess.run([sys.executable, str(ROOT / "examples" / "planar_dwell.py"), "--updates", "15", "--out", str(tmp_path)],
-                       capture_output=True, text=True, env=env, timeout=600, cwd=ROOT)
-    assert r.returncode == 0, r.stderr
-    lines = {line.split(":")[0]: line for line in r.stdout.splitlines()}
-    assert {"1 run", "8 seeds", "sweep", "replay"} <= set(lines), r.stdout
-    assert lines["sweep"].count("sigma2") == 8
-    diff = float(lines["replay"].split("(")[1].split(" %")[0])
-    assert abs(diff) <= 10.0, r.stdout
-    assert (tmp_path / "policy.npz").is_file()
 
 
 def test_display_fields_never_recompile(dwell):

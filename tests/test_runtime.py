@@ -22,8 +22,10 @@ def _python(code, **env):
 @pytest.mark.parametrize("module", ["pi2jax", "pi2jax.pi2", "pi2jax.iteration", "pi2jax.tasks.phantom_viapoint",
                                     "pi2jax.train", "pi2jax.optimizer"])
 def test_importing_changes_nothing(module):
-    """No environment variable, no jax.config, in this process or a child, whatever is imported."""
-    out = _python(f"import os, jax; before = dict(os.environ); import {module}; "
+    """No environment variable, no jax.config, in this process or a child, whatever is imported.
+    (jax and mujoco are imported first: their own settings, e.g. mujoco's PYOPENGL_PLATFORM from a
+    MUJOCO_GL, are theirs.)"""
+    out = _python(f"import os, jax, mujoco; before = dict(os.environ); import {module}; "
                   "print(dict(os.environ) == before, jax.config.jax_num_cpu_devices); "
                   "print(jax.device_count()); " + CHILD)
     assert out == ["True -1", "1", "None None"]

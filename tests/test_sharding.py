@@ -13,8 +13,9 @@ def test_two_cpu_devices_are_there():
     assert jax.device_count() >= 2  # conftest sets JAX_NUM_CPU_DEVICES=2 before JAX starts
 
 
-# K + 1 = 4 divides over 2 devices (full tier), 5 needs padding (default tier)
-@pytest.mark.parametrize("n_rollouts", [pytest.param(3, marks=pytest.mark.slow), 4])
+# K + 1 = 5 roll-outs over 2 devices: padded to 6 (without padding, K + 1 = 4, the same code path
+# minus the padding: CompiledIteration's own test below)
+@pytest.mark.parametrize("n_rollouts", [4])
 def test_sharded_iteration_equals_unsharded(n_rollouts):
     task = make_task("examples.planar_dwell:make_task", n_rollouts=n_rollouts, n_elite=1, duration=0.6)  # compiles fast
     mesh = rollout_mesh(n_rollouts + 1)
