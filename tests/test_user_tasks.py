@@ -167,6 +167,19 @@ def make_task():
 """
 
 
+def edited_model(old: str, new: str) -> str:
+    """A user module whose task is the example's model with the actuator ``old`` replaced by ``new``."""
+    return f"""
+from examples import planar_dwell
+from pi2jax.tasks import build
+def make_task():
+    xml = planar_dwell.MJCF.replace({old!r}, {new!r})
+    return build.make(name="x", xml=xml, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
+                      duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={{}}, initial_gains=1.0,
+                      k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
+"""
+
+
 def changed(**changes):
     return TEMPLATE + f"CHANGES = {changes!r}\n"
 
@@ -209,35 +222,14 @@ BAD = {
                               duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
                               k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
         """, "MJCF text has no joint named 'wrist'"),
-    "missing_actuator": ("""
-        from examples import planar_dwell
-        from pi2jax.tasks import build
-        def make_task():
-            xml = planar_dwell.MJCF.replace('<motor name="elbow" joint="elbow" ctrlrange="-12 12"/>', '')
-            return build.make(name="x", xml=xml, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
-                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
-                              k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
-        """, "MJCF text has no actuator on joint 'elbow'"),
-    "position_servo": ("""
-        from examples import planar_dwell
-        from pi2jax.tasks import build
-        def make_task():
-            xml = planar_dwell.MJCF.replace('<motor name="elbow" joint="elbow" ctrlrange="-12 12"/>',
-                                            '<position name="elbow" joint="elbow" kp="10" ctrlrange="-12 12"/>')
-            return build.make(name="x", xml=xml, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
-                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
-                              k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
-        """, "actuator 'elbow' on joint 'elbow' is not a torque motor (it is a servo"),
-    "velocity_servo": ("""
-        from examples import planar_dwell
-        from pi2jax.tasks import build
-        def make_task():
-            xml = planar_dwell.MJCF.replace('<motor name="shoulder" joint="shoulder" ctrlrange="-12 12"/>',
-                                            '<velocity name="sv" joint="shoulder" kv="2"/>')
-            return build.make(name="x", xml=xml, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
-                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
-                              k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
-        """, "actuator 'sv' on joint 'shoulder' is not a torque motor"),
+    "missing_actuator": (edited_model('<motor name="elbow" joint="elbow" ctrlrange="-12 12"/>', ''),
+                         "MJCF text has no actuator on joint 'elbow'"),
+    "position_servo": (edited_model('<motor name="elbow" joint="elbow" ctrlrange="-12 12"/>',
+                                    '<position name="elbow" joint="elbow" kp="10" ctrlrange="-12 12"/>'),
+                       "actuator 'elbow' on joint 'elbow' is not a torque motor (it is a servo"),
+    "velocity_servo": (edited_model('<motor name="shoulder" joint="shoulder" ctrlrange="-12 12"/>',
+                                    '<velocity name="sv" joint="shoulder" kv="2"/>'),
+                       "actuator 'sv' on joint 'shoulder' is not a torque motor"),
     "component_typo": (changed(cost_fn="COST", components=("a", "endd")).replace("'COST'", "two_terms"),
                        "components do not match the cost function (not returned by the cost function: endd; "
                        "returned but not listed: end)"),
