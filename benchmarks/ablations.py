@@ -156,7 +156,7 @@ def main(argv=None) -> int:
     p.add_argument("--reps", type=_positive, default=5)
     p.add_argument("--no-settings", action="store_true", help="only the first table")
     args = p.parse_args(argv)
-    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
+    cli.setup_cpu(p.prog)  # before JAX starts; a bad environment: one line
     print("| task | K | physics step | ms per batch | steps/s | speed-up | max abs q change [rad] |")
     print("| --- | ---: | --- | ---: | ---: | ---: | ---: |")
     for name in args.tasks:

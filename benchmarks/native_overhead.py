@@ -145,7 +145,7 @@ def main(argv=None) -> int:
     from benchmarks.throughput import machine
     from pi2jax import cli
 
-    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
+    cli.setup_cpu("python -m benchmarks.native_overhead")  # before JAX starts
 
     meta = machine()
     print(f"{meta['cpu']}, {meta['cores']} cores; jax {meta['jax']}, mujoco {meta['mujoco']}",

@@ -208,7 +208,7 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     from pi2jax import cli
 
-    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
+    cli.setup_cpu("python -m benchmarks.profile")  # before JAX starts
     from benchmarks.throughput import machine
 
     meta = machine()

@@ -403,7 +403,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     from pi2jax import cli
 
-    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
+    cli.setup_cpu(p.prog)  # before JAX starts; a bad environment: one line
     if args.seeds < 2:
         p.error(f"--seeds must be >= 2, got {args.seeds}")
     extra = () if args.elites is None else ("--elites", str(args.elites))

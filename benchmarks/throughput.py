@@ -329,7 +329,7 @@ def markdown(meta: dict, rows: list[dict], ratios: list[dict]) -> str:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    cli.setup_cpu()  # the CLI's CPU settings, before JAX starts
+    cli.setup_cpu("python -m benchmarks.throughput")  # before JAX starts
     if args.peak_rss:
         return peak_rss(args.tasks, max(args.rollouts))
     t_start = time.perf_counter()

@@ -15,11 +15,15 @@ Two settings matter for MJX on a CPU (docs/design.md):
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import functools
 import io
 import os
 import re
+import shutil
+import sys
+import tempfile
 from typing import NamedTuple
 
 FUSION_EMITTERS = "xla_cpu_use_fusion_emitters"
@@ -75,13 +79,20 @@ class CpuSettings(NamedTuple):
 
 def backend_started() -> bool:
     """Whether JAX has created its backends (after which device counts and XLA flags are fixed)."""
-    import sys
-
     if "jax" not in sys.modules:
         return False
     from jax._src import xla_bridge
 
     return xla_bridge.backends_are_initialized()
+
+
+def device_count_problem() -> str | None:
+    """Why ``JAX_NUM_CPU_DEVICES`` is unusable (one line), or None when it is unset or a positive
+    integer. Reads the environment only (JAX itself refuses such a value when it is imported)."""
+    env = os.environ.get("JAX_NUM_CPU_DEVICES")
+    if env is not None and not (env.strip().isdigit() and int(env) > 0):
+        return f"JAX_NUM_CPU_DEVICES must be a positive integer, got {env!r}"
+    return None
 
 
 def configure_cpu(devices: int | None = None) -> CpuSettings:
@@ -98,9 +109,10 @@ def configure_cpu(devices: int | None = None) -> CpuSettings:
     """
     if devices is not None and (not isinstance(devices, int) or devices < 1):
         raise ValueError(f"configure_cpu: devices must be a positive integer, got {devices!r}")
+    problem = device_count_problem()
+    if problem:
+        raise ValueError(problem)
     env = os.environ.get("JAX_NUM_CPU_DEVICES")
-    if env is not None and not (env.strip().isdigit() and int(env) > 0):
-        raise ValueError(f"JAX_NUM_CPU_DEVICES must be a positive integer, got {env!r}")
     if backend_started():
         raise RuntimeError("configure_cpu: JAX has already started (an array was created or a function "
                            "ran), so its devices and XLA flags are fixed; call it first")
@@ -135,18 +147,63 @@ def import_mjx():
     return mjx
 
 
+def _default_cache_dir() -> str:
+    """``$PI2JAX_CACHE_DIR``, or ``~/.cache/pi2jax/jax``; ValueError when neither can be named (no
+    usable HOME: unset with no home in the password database, empty or relative)."""
+    directory = os.environ.get("PI2JAX_CACHE_DIR")
+    if directory:
+        return directory
+    home = os.environ.get("HOME")
+    if home is not None and not os.path.isabs(home):
+        raise ValueError(f"HOME={home!r} is not an absolute path")
+    directory = os.path.expanduser("~/.cache/pi2jax/jax")
+    if not os.path.isabs(directory):
+        raise ValueError("HOME is not set and the user has no home directory")
+    return directory
+
+
+def _usable_dir(directory: str) -> None:
+    """Make ``directory`` and write a file in it; OSError when that fails (a file in its way, a
+    read-only directory or file system, no permission)."""
+    os.makedirs(directory, exist_ok=True)
+    fd, probe = tempfile.mkstemp(dir=directory, prefix=".probe-")
+    os.close(fd)
+    os.unlink(probe)
+
+
 def enable_compilation_cache(directory: str | os.PathLike | None = None) -> str:
     """Turn on JAX's persistent compilation cache (for the CLI and the tests, never the core).
+    Returns the directory it uses.
 
-    Default directory: ``$PI2JAX_CACHE_DIR`` or ``~/.cache/pi2jax/jax``.
+    Default directory: ``$PI2JAX_CACHE_DIR`` or ``~/.cache/pi2jax/jax``. One that cannot be used (a
+    file, a read-only directory, no usable HOME) is no reason to stop a run: it prints one line,
+    ``pi2jax: warning: ...``, on stderr, and uses a temporary directory instead, removed when the
+    process ends (nothing is kept for a later process).
     """
     import jax
 
-    directory = os.fspath(
-        directory or os.environ.get("PI2JAX_CACHE_DIR") or os.path.expanduser("~/.cache/pi2jax/jax")
-    )
-    os.makedirs(directory, exist_ok=True)
+    try:
+        directory = os.fspath(directory or _default_cache_dir())
+        _usable_dir(directory)
+    except (OSError, ValueError) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        where = f" {directory}" if isinstance(directory, str) else ""
+        directory = _temporary_cache_dir()
+        print(f"pi2jax: warning: cannot use the compilation cache directory{where} ({reason}); "
+              f"this process compiles without a persistent cache", file=sys.stderr)
+        if directory is None:  # no temporary directory either: no cache; a path nothing is made in
+            return os.path.join(os.devnull, "pi2jax-cache")
     jax.config.update("jax_compilation_cache_dir", directory)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return directory
+
+
+def _temporary_cache_dir() -> str | None:
+    """A fresh temporary directory, removed at exit, or None where none can be made."""
+    try:
+        directory = tempfile.mkdtemp(prefix="pi2jax-cache-")
+    except OSError:
+        return None
+    atexit.register(shutil.rmtree, directory, ignore_errors=True)
     return directory

@@ -1,5 +1,6 @@
 """What the command lines share: a parser whose errors are one line, integer arguments with bounds,
-one-line errors, and the CPU set-up a command makes before JAX starts."""
+one-line errors, the check of the environment and the CPU set-up a command makes before JAX
+starts, and the rule for the task a file names (built-in tasks only, else ``--task``)."""
 
 from __future__ import annotations
 
@@ -38,11 +39,60 @@ def error(prog: str, message: str) -> int:
     return 2
 
 
-def setup_cpu() -> None:
+def environment_problem() -> str | None:
+    """Why JAX cannot start in this environment (one line), or None. An unusable
+    ``JAX_NUM_CPU_DEVICES`` is named without importing jax; any other setting jax refuses on import
+    (e.g. ``JAX_ENABLE_X64=maybe``) by importing it here, once."""
+    from pi2jax._runtime import device_count_problem
+
+    problem = device_count_problem()
+    if problem is None and "jax" not in sys.modules:
+        try:
+            import jax  # noqa: F401
+        except Exception as err:  # jax's own ValueError for a setting it cannot parse
+            text = str(err).strip()
+            problem = f"cannot import jax: {text.splitlines()[0] if text else type(err).__name__}"
+    return problem
+
+
+def check_environment(prog: str) -> None:
+    """Exit with ``prog: error: ...`` on one line and status 2 when JAX cannot start in this
+    environment (:func:`environment_problem`). A command calls it first, before anything it does
+    imports jax: jax refuses e.g. ``JAX_NUM_CPU_DEVICES=abc`` with a traceback on import."""
+    problem = environment_problem()
+    if problem is not None:
+        raise SystemExit(error(prog, problem))
+
+
+def setup_cpu(prog: str | None = None) -> None:
     """The commands' JAX settings (:func:`pi2jax.configure_cpu`), made before JAX starts. Called from
     a process where JAX already runs (a test, a notebook), it keeps that process's settings.
-    Raises ValueError (one line) for an unusable JAX_NUM_CPU_DEVICES."""
+    Raises ValueError (one line) for an unusable JAX_NUM_CPU_DEVICES; given ``prog``, it exits
+    instead, with that line and status 2 (:func:`check_environment`)."""
     from pi2jax._runtime import backend_started, configure_cpu
 
+    if prog is not None:
+        check_environment(prog)
     if not backend_started():
-        configure_cpu()
+        try:
+            configure_cpu()
+        except ValueError as err:
+            if prog is None:
+                raise
+            raise SystemExit(error(prog, str(err))) from None
+
+
+def task_to_build(path, task_ref: str, task_name: str | None = None) -> str:
+    """The task to build for a file (a policy, a checkpoint: ``path``) that records ``task_ref``:
+    ``task_name`` (what the user gave, ``--task``) when given, else ``task_ref`` if it is one of
+    the built-in tasks (a key or a value of ``pi2jax.tasks.TASKS``). Code that a file names is
+    never imported: for any other ``task_ref`` this raises ValueError (one line) asking for
+    ``--task``."""
+    from pi2jax.tasks import TASKS
+
+    if task_name:
+        return task_name
+    if task_ref in TASKS or task_ref in TASKS.values():
+        return task_ref
+    raise ValueError(f"{path} names the task {task_ref!r}, which is not a built-in one, and code a "
+                     f"file names is not imported: give --task {task_ref} to run it, if you trust it")

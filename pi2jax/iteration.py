@@ -173,7 +173,8 @@ def iteration(task: Task, state: LearnerState, key: jax.Array, mesh: jax.shardin
     """One PI² update (Table 1) with elite reuse and one evaluation roll-out. Pure; jit it.
 
     mesh: a 1-D device mesh (:func:`pi2jax.sharding.rollout_mesh`) to split the K new roll-outs
-    over, e.g. the CPU's cores as JAX devices; None runs them as one vmap on one device. Static."""
+    over, e.g. the CPU's cores as JAX devices; None runs them as one vmap on one device. Static.
+    The state returned has the dtypes of ``state`` (also with ``jax_enable_x64``)."""
     spec = task.spec
     n_new = spec.n_rollouts
     variance = noise_variance(task, state.update)
@@ -201,6 +202,9 @@ def iteration(task: Task, state: LearnerState, key: jax.Array, mesh: jax.shardin
         hp = task.hyper
         theta = {**theta, "gain": jnp.clip(theta["gain"], hp.k_min[:, None], hp.k_max[:, None])}
     new_state = LearnerState(theta=theta, update=state.update + 1, elites=out.elites)
+    # The state keeps its dtypes (a lax.scan carry must; a compiled step is called again with what it
+    # returned): with jax_enable_x64 the costs come out float64, the elites' stored costs are theta's.
+    new_state = jax.tree.map(lambda new, old: new.astype(old.dtype), new_state, state)
     metrics = Metrics(
         cost=evaluation.cost,
         components=evaluation.components,

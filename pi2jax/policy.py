@@ -7,15 +7,38 @@ tau = -kp[n] (q - q_d[n]) - kd[n] (qdot - qd_d[n]) (Eq. 20). The README lists ev
 
 from __future__ import annotations
 
+import math
+import os
+import zipfile
+import zlib
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 REQUIRED = ("task", "joint_names", "dt", "q_d", "qd_d", "kp", "kd", "model_sha256")
+# The loader's limits.
+MAX_ELEMENTS = 2**24  # N * D at most, without a task to say what N and D are (128 MiB in float64)
+MAX_BASIS = 4096  # basis functions of a group at most
+MAX_CHARS = 1024  # characters of a text member at most
+# The members the loader knows: {name: (kind, shape)}, kind "f" floating point or "U" text, shape in
+# N (control steps), D (joints), B (basis functions, of each group its own).
+MEMBERS = {
+    "task": ("U", ()), "task_ref": ("U", ()), "model_sha256": ("U", ()), "pi2jax_version": ("U", ()),
+    "joint_names": ("U", ("D",)),
+    "dt": ("f", ()), "control_rate_hz": ("f", ()), "t": ("f", ("N",)),
+    "q_d": ("f", ("N", "D")), "qd_d": ("f", ("N", "D")), "kp": ("f", ("N", "D")),
+    "kd": ("f", ("N", "D")), "q_sim": ("f", ("N", "D")),
+    "theta_traj": ("f", ("D", "B")), "theta_gain": ("f", ("D", "B")),
+    "xi": ("f", ("D",)), "k_min": ("f", ("D",)), "k_max": ("f", ("D",)), "q0": ("f", ("D",)),
+    "goal": ("f", ("D",)),
+}
+MAY_BE_NAN = ("q_sim",)  # what the simulation measured: NaN where it failed
 
 
-def save(path, task, theta: dict, evaluation, task_ref: str = "") -> Path:
-    """Write ``path`` (.npz). theta: {"traj": (D, B), "gain": (D, B_K)}; evaluation: the noiseless roll-out of
+def save(path, task, theta: dict, evaluation, task_ref: str = ""):
+    """Write ``path`` (.npz; or a binary file object, e.g. a temporary file to rename) and return
+    it. theta: {"traj": (D, B), "gain": (D, B_K)}; evaluation: the noiseless roll-out of
     theta (:class:`pi2jax.iteration.Evaluation`, NumPy or JAX arrays); task_ref: how to rebuild the task,
     a name of ``pi2jax.tasks.TASKS`` or "module:function" (default: the task's name)."""
     import pi2jax
@@ -43,19 +66,142 @@ def save(path, task, theta: dict, evaluation, task_ref: str = "") -> Path:
         model_sha256=model_source.sha256(info.model_file),
         pi2jax_version=pi2jax.__version__,
     )
-    return Path(path)
+    return Path(path) if isinstance(path, str | os.PathLike) else path
 
 
-def load(path) -> dict:
-    """The arrays of a policy file as a dict. Raises ValueError (one line) when it cannot be read or is
-    not a pi2jax policy."""
-    try:
-        with np.load(path) as z:
-            policy = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError) as err:
-        text = str(err).strip()
-        raise ValueError(f"cannot read {path}: {text.splitlines()[0] if text else type(err).__name__}") from None
-    missing = [k for k in REQUIRED if k not in policy]
+class PolicyError(ValueError):
+    """A policy file that was read but refused (one line)."""
+
+
+def _fail(path, detail: str) -> PolicyError:
+    return PolicyError(f"{path}: {detail}")
+
+
+class Member(NamedTuple):
+    """A member's zip entry and what its .npy header says, read before any of its data."""
+
+    info: zipfile.ZipInfo
+    shape: tuple
+    dtype: np.dtype
+
+
+def checked_headers(zf: zipfile.ZipFile, path, known=MEMBERS) -> dict:
+    """{name: Member} of the members of an open .npz ``zf`` named in ``known`` (others are never
+    read), from their .npy headers alone. Each name at most once, no Python objects or records,
+    and each entry holding, uncompressed, exactly the data its header describes: so an entry's
+    size is its shape's, checked before anything is read. Raises PolicyError (one line, naming
+    ``path``); the zip's own errors (OSError, zipfile.BadZipFile, ValueError) pass through."""
+    entries = [i for i in zf.infolist()
+               if i.filename.endswith(".npy") and i.filename[:-4] in known]
+    names = [i.filename[:-4] for i in entries]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise _fail(path, f"holds {twice[0]} more than once")
+    out = {}
+    for info in entries:
+        name = info.filename[:-4]
+        with zf.open(info) as f:
+            version = np.lib.format.read_magic(f)
+            if version not in ((1, 0), (2, 0)):
+                raise _fail(path, f"{name} is a .npy of version {version}, not 1.0 or 2.0")
+            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0)
+            shape, _, dtype = read_header(f)
+            header = f.tell()
+        if dtype.hasobject or dtype.fields is not None:
+            raise _fail(path, f"{name} holds Python objects or records, not numbers or text")
+        nbytes = math.prod(shape) * dtype.itemsize
+        if info.file_size != header + nbytes:
+            raise _fail(path, f"{name} is damaged: its header describes {nbytes} bytes of data, "
+                              f"its zip entry holds {info.file_size - header}")
+        out[name] = Member(info, tuple(shape), dtype)
+    return out
+
+
+def _check_headers(members: dict, path, shape, for_task: str) -> None:
+    """Names, shapes and dtypes against MEMBERS, with N and D those of q_d (or ``shape``), before
+    anything is read: a member can hold no more than its shape's worth of data."""
+    missing = [k for k in REQUIRED if k not in members]
     if missing:
-        raise ValueError(f"{path} is not a pi2jax policy (it lacks {', '.join(missing)})")
+        raise PolicyError(f"{path} is not a pi2jax policy (it lacks {', '.join(missing)})")
+    q = members["q_d"].shape
+    if shape is not None and q != tuple(shape):
+        needs = f"{for_task or 'the task'} needs {tuple(shape)}"
+        raise PolicyError(f"{path} has q_d of shape {q}, {needs}")
+    if len(q) != 2 or min(q) < 1 or math.prod(q) > MAX_ELEMENTS:
+        raise _fail(path, f"q_d has shape {q}, not (N, D) with N, D >= 1 and "
+                          f"N * D <= {MAX_ELEMENTS}")
+    dims = {"N": q[0], "D": q[1]}
+    for name, m in members.items():
+        kind, want = MEMBERS[name]
+        fits = len(m.shape) == len(want) and all(
+            1 <= s <= MAX_BASIS if w == "B" else s == dims[w] for w, s in zip(want, m.shape))
+        if not fits:
+            sizes = ", ".join(f"{w} = {dims[w]}" for w in dict.fromkeys(want) if w in dims)
+            form = (f"({', '.join(want)})" + (f" with {sizes}" if sizes else "")
+                    if want else "a scalar")
+            raise _fail(path, f"{name} has shape {m.shape}; a policy's {name} is {form}")
+        if kind == "f" and m.dtype.kind != "f":
+            raise _fail(path, f"{name} is of type {m.dtype}, not floating point")
+        if kind == "U" and (m.dtype.kind != "U" or m.dtype.itemsize > 4 * MAX_CHARS):
+            raise _fail(path, f"{name} is of type {m.dtype}, not text of at most {MAX_CHARS} "
+                              "characters")
+
+
+def _check_values(policy: dict, path) -> None:
+    """Finite numbers (q_sim aside), dt > 0 and 1 / control_rate_hz, gains >= 0, printable text."""
+    for name, a in policy.items():
+        kind = MEMBERS[name][0]
+        if kind == "f" and name not in MAY_BE_NAN and not np.all(np.isfinite(a)):
+            raise PolicyError(f"{path} holds non-finite values (in {name})")
+        if kind == "U" and not all(s.isprintable() for s in np.atleast_1d(a).tolist()):
+            raise _fail(path, f"{name} holds characters that are not printable")
+    if "dt" in policy and not policy["dt"] > 0:
+        raise _fail(path, f"dt must be > 0 s, not {float(policy['dt'])}")
+    if "dt" in policy and "control_rate_hz" in policy:
+        rate, dt = float(policy["control_rate_hz"]), float(policy["dt"])
+        if abs(rate * dt - 1.0) > 1e-6:
+            raise _fail(path, f"control_rate_hz {rate:g} is not 1 / dt = {1.0 / dt:g}")
+    for name in ("kp", "kd"):
+        if name in policy and np.any(policy[name] < 0):
+            raise _fail(path, f"{name} holds negative gains")
+
+
+def load(path, shape: tuple[int, int] | None = None, *, for_task: str = "", names=None) -> dict:
+    """The arrays of a policy file as a dict {name: array} (shapes in the module's table, MEMBERS).
+
+    Nothing is read before the file's zip entries and .npy headers are checked: the members named
+    in MEMBERS (others are never read), once each, of their shapes (N, D: q_d's, or ``shape``, e.g.
+    the task's (n_steps, n_dofs); N * D <= MAX_ELEMENTS) and types (floating point or text), each
+    entry holding exactly the data its header describes. The arrays are then read without pickles
+    and checked: finite (q_sim may hold NaN), dt > 0, gains >= 0. for_task: the task ``shape`` is
+    from, for the message; names: read only these members (default: all). Raises ValueError (one
+    line) when the file cannot be read or is not a pi2jax policy."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            members = checked_headers(zf, path)
+            _check_headers(members, path, shape, for_task)
+            wanted = members if names is None else [k for k in names if k in members]
+            policy = {}
+            for name in wanted:
+                with zf.open(members[name].info) as f:
+                    policy[name] = np.lib.format.read_array(f, allow_pickle=False)
+    except PolicyError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError,
+            RuntimeError) as err:  # not a zip, truncated, a bad header, a CRC error, encrypted
+        text = str(err).strip()
+        reason = text.splitlines()[0] if text else type(err).__name__
+        raise ValueError(f"cannot read {path}: {reason}") from None
+    _check_values(policy, path)
     return policy
+
+
+def task_names(path) -> tuple[str, str]:
+    """(task, task_ref) of a policy file: the name of the task it was learned on and what rebuilds
+    that task (a name of ``pi2jax.tasks.TASKS`` or "module:function"; a file without task_ref: the
+    name). Reads these two text members only, after the checks of :func:`load`. Raises ValueError
+    (one line)."""
+    policy = load(path, names=("task", "task_ref"))
+    task = str(policy["task"])
+    return task, str(policy["task_ref"]) if "task_ref" in policy else task

@@ -25,7 +25,10 @@ PROG = "python -m pi2jax.replay"
 def parser() -> argparse.ArgumentParser:
     p = cli.Parser(prog=PROG, description=__doc__.splitlines()[0].strip("`"))
     p.add_argument("--policy", type=Path, required=True, help="a policy.npz written by python -m pi2jax.train")
-    p.add_argument("--task", default=None, help="the task (default: the one recorded in the policy)")
+    p.add_argument("--task", default=None,
+                   help="the task to run it on: a built-in name or module:function (default: the "
+                        "one recorded in the policy, if built in; a module:function a file names "
+                        "is imported only when given here)")
     p.add_argument("--render", type=Path, default=None, metavar="FILE.gif",
                    help="also write an animated GIF of the replay (25 frames/s, MuJoCo's offscreen renderer; needs EGL or OSMesa)")
     return p
@@ -124,21 +127,26 @@ def score(task, rec: dict, plan) -> tuple[float, dict, dict]:
 
 def load_checked(path, task_name: str | None = None):
     """Load the policy file ``path`` and build and check its task (``task_name``, default: the one
-    the policy records). Returns (policy: the file's arrays as a dict, task, [q_d, qd_d, kp, kd]:
-    (N, D) float64 each). Raises ValueError with one line (the messages of ``python -m
-    pi2jax.replay``) when the file cannot be read, is not a policy, or does not fit the task (name,
-    joints, control period, shape, model version) or holds non-finite values."""
+    the policy records, if it is a built-in task: :func:`pi2jax.cli.task_to_build`). Returns
+    (policy: the file's arrays as a dict, task, [q_d, qd_d, kp, kd]: (N, D) float64 each). Raises ValueError
+    with one line (the messages of ``python -m pi2jax.replay``) when the file cannot be read, is
+    not a policy (:func:`pi2jax.policy.load`'s checks), names a task that is not built in and
+    ``task_name`` is not given, or does not fit the task (name, joints, control period, shape,
+    model version). The file's arrays are read only once its task is built, with the task's
+    (N, D) as their expected shape."""
     from pi2jax import model_source
     from pi2jax import policy as policy_file
     from pi2jax.tasks import make_task
 
-    try:
-        policy = policy_file.load(path)
-    except ValueError as err:
-        raise ValueError(str(err).replace("cannot read ", "cannot read --policy ", 1)) from None
-    learned_on = str(policy["task"])
-    ref = str(policy["task_ref"]) if "task_ref" in policy else learned_on
-    name = task_name or ref
+    def read(**kwargs):
+        try:
+            return policy_file.load(path, **kwargs)
+        except ValueError as err:
+            raise ValueError(str(err).replace("cannot read ", "cannot read --policy ", 1)) from None
+
+    names = read(names=("task", "task_ref"))
+    learned_on = str(names["task"])
+    name = cli.task_to_build(path, str(names.get("task_ref", learned_on)), task_name)
     try:
         task = make_task(name)  # an unknown task or module: the same one-line ValueError
     except (ValueError, FileNotFoundError) as err:
@@ -147,20 +155,16 @@ def load_checked(path, task_name: str | None = None):
     n, d = spec.dmp.n_steps, spec.dmp.n_dofs
     if info.name != learned_on:
         raise ValueError(f"{path} was learned on task {learned_on!r}, not {info.name!r}")
+    policy = read(shape=(n, d), for_task=f"task {name}")
     if (list(policy["joint_names"]) != list(info.joint_names)
             or abs(float(policy["dt"]) - spec.dmp.dt) > 1e-12):
         raise ValueError(f"{path} does not match task {name}: joints or control period differ")
-    if policy["q_d"].shape != (n, d):
-        shape = policy["q_d"].shape
-        raise ValueError(f"{path} has q_d of shape {shape}, task {name} needs {(n, d)}")
     model_file = info.model_file
     model_name = (model_source.describe(model_file) if model_source.is_xml_text(model_file)
                   else Path(model_file).name)
     if str(policy["model_sha256"]) not in ("", model_source.sha256(info.model_file)):
         raise ValueError(f"{path} was learned on another version of {model_name} (SHA-256 differs)")
     arrays = [np.asarray(policy[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
-    if not all(np.all(np.isfinite(a)) for a in arrays):
-        raise ValueError(f"{path} holds non-finite values")
     return policy, task, arrays
 
 
@@ -172,6 +176,7 @@ def main(argv=None) -> int:
     def error(message):
         return cli.error(PROG, message)
 
+    cli.check_environment(PROG)  # before anything imports jax
     from pi2jax import model_source
 
     try:
@@ -189,6 +194,8 @@ def main(argv=None) -> int:
     if args.render is not None:
         if args.render.suffix.lower() != ".gif":
             return error(f"--render writes a GIF; give a file name ending in .gif, not {args.render.name}")
+        if not args.render.parent.is_dir():
+            return error(f"--render {args.render}: no directory {args.render.parent}")
 
         renderer, why = _renderer(model_source.open_model(info.model_file))
         if renderer is None:
@@ -198,7 +205,11 @@ def main(argv=None) -> int:
         from PIL import Image
 
         images = [Image.fromarray(f) for f in rec["frames"]]
-        images[0].save(args.render, save_all=True, append_images=images[1:], duration=int(1000 / FPS), loop=0)
+        try:
+            images[0].save(args.render, save_all=True, append_images=images[1:],
+                           duration=int(1000 / FPS), loop=0)
+        except OSError as err:
+            return error(f"cannot write --render {args.render}: {err.strerror or err}")
     cost, components, summary = score(task, rec, Plan(*(jnp.asarray(a, jnp.float32) for a in arrays)))
     print(f"{info.name}: replayed {args.policy} in MuJoCo C (mj_step, float64), {spec.dmp.n_steps} steps")
     print("cost " + f"{cost:.6g}  (" + "  ".join(f"{k} {v:.4g}" for k, v in components.items()) + ")")

@@ -252,6 +252,9 @@ def parser():
     p = cli.Parser(prog=PROG, description=__doc__.splitlines()[0].strip("`"))
     p.add_argument("--policy", type=Path, required=True,
                    help="a policy.npz written by python -m pi2jax.train")
+    p.add_argument("--task", default=None,
+                   help="the task to run it on (default: the one recorded in the policy, if built in; "
+                        "as for python -m pi2jax.replay)")
     p.add_argument("--trials", type=cli.bounded_int(1), default=TRIALS,
                    help=f"noise seeds per sensor-noise level (default {TRIALS})")
     p.add_argument("--seed", type=cli.bounded_int(0, 2**32 - 1), default=0,
@@ -270,12 +273,13 @@ def main(argv=None) -> int:
     def error(message):
         return cli.error(PROG, message)
 
+    cli.check_environment(PROG)  # before anything imports jax
     out = args.out if args.out is not None else args.policy.parent / "robustness.json"
     if not out.parent.is_dir():
         return error(f"--out {out}: no directory {out.parent}")
     try:
         cli.setup_cpu()
-        _, task, arrays = load_checked(args.policy)
+        _, task, arrays = load_checked(args.policy, args.task)
     except ValueError as err:
         return error(str(err))
     start = time.perf_counter()

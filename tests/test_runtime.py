@@ -102,3 +102,121 @@ def test_only_the_runtime_module_sets_xla_flags():
     root = Path(pi2jax.__file__).parent
     setters = [p.name for p in root.rglob("*.py") if "XLA_FLAGS\"] =" in p.read_text() or "XLA_FLAGS'] =" in p.read_text()]
     assert setters == ["_runtime.py"]
+
+
+# One line, exit 2, for an environment JAX cannot start in, from every command, before anything
+# imports jax (which raises a traceback of its own on import). pi2jax.train imports jax at its top.
+POLICY = os.path.join(os.path.dirname(__file__), "..", "docs", "phantom_viapoint", "policy.npz")
+BAD_ENVIRONMENTS = [
+    ("pi2jax.replay", ["--policy", POLICY], {"JAX_NUM_CPU_DEVICES": "abc"}),
+    ("pi2jax.robustness", ["--policy", POLICY], {"JAX_NUM_CPU_DEVICES": "abc"}),
+    ("benchmarks.throughput", ["--tasks", "phantom_viapoint", "--reps", "1"],
+     {"JAX_NUM_CPU_DEVICES": "0"}),
+    ("pi2jax.replay", ["--policy", POLICY], {"JAX_ENABLE_X64": "maybe"}),
+    pytest.param("pi2jax.train", ["--task", "phantom_viapoint"], {"JAX_NUM_CPU_DEVICES": "abc"},
+                 marks=pytest.mark.xfail(strict=True, reason="pi2jax.train imports jax (through "
+                                         "pi2jax.native_engine) at its top, before main() can check")),
+]
+ENVIRONMENT_IDS = ["replay", "robustness", "throughput", "replay-x64", "train"]
+
+
+@pytest.mark.parametrize("module,args,env", BAD_ENVIRONMENTS, ids=ENVIRONMENT_IDS)
+def test_an_environment_jax_cannot_start_in_is_one_line(module, args, env, tmp_path):
+    base = {k: v for k, v in os.environ.items() if k not in CLEAN}
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    base["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [base.get("PYTHONPATH")])])
+    r = subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True,
+                       cwd=tmp_path, env={**base, **env}, timeout=120)
+    (name, value), = env.items()
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith(f"python -m {module}: error: "), lines
+    assert name in lines[0] and repr(value) in lines[0], lines
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.fixture
+def cache_settings():
+    """Restore JAX's compilation-cache settings after a test that calls enable_compilation_cache.
+    JAX sets its cache up at the first compilation, once per process: one is made first, so that
+    the session's cache is the one set up (a new directory then only changes the setting)."""
+    import jax
+
+    jax.jit(lambda x: x + 1)(1.0)
+    names = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs",
+             "jax_persistent_cache_min_entry_size_bytes")
+    before = {n: getattr(jax.config, n) for n in names}
+    yield
+    for n, v in before.items():
+        jax.config.update(n, v)
+
+
+def _unusable_caches(tmp_path):
+    """(environment, what the warning names) of cache directories and homes that cannot be used."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    cases = [({"PI2JAX_CACHE_DIR": str(a_file)}, str(a_file)),
+             ({"PI2JAX_CACHE_DIR": str(a_file / "below")}, str(a_file / "below")),
+             ({"PI2JAX_CACHE_DIR": None, "HOME": str(a_file)},
+              str(a_file / ".cache" / "pi2jax" / "jax")),
+             ({"PI2JAX_CACHE_DIR": None, "HOME": ""}, "HOME='' is not an absolute path"),
+             ({"PI2JAX_CACHE_DIR": None, "HOME": "relative/home"},
+              "HOME='relative/home' is not an absolute path")]
+    if os.geteuid() != 0:  # root writes into a read-only directory
+        read_only = tmp_path / "read_only"
+        read_only.mkdir(mode=0o500)
+        cases.append(({"PI2JAX_CACHE_DIR": str(read_only)}, str(read_only)))
+    return cases
+
+
+def test_an_unusable_cache_directory_is_a_one_line_warning(tmp_path, monkeypatch, capsys,
+                                                           cache_settings):
+    """The run goes on without a persistent cache: a temporary directory, removed at exit."""
+    import jax
+
+    from pi2jax import _runtime
+
+    for env, named in _unusable_caches(tmp_path):
+        with monkeypatch.context() as m:
+            for k, v in env.items():
+                m.delenv(k, raising=False) if v is None else m.setenv(k, v)
+            used = _runtime.enable_compilation_cache()
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and named in err, (env, err)
+        assert err.startswith("pi2jax: warning: cannot use the compilation cache directory"), err
+        assert "without a persistent cache" in err
+        assert os.path.isdir(used) and os.access(used, os.W_OK)
+        assert jax.config.jax_compilation_cache_dir == used and not used.startswith(str(tmp_path))
+
+
+def test_training_goes_on_with_an_unusable_cache_directory(tmp_path, monkeypatch, capsys,
+                                                           cache_settings):
+    from pi2jax import train
+
+    monkeypatch.setenv("PI2JAX_CACHE_DIR", str(tmp_path / "a_file"))
+    (tmp_path / "a_file").write_text("")
+    code = train.main(["--task", "examples.planar_dwell:make_task", "--updates", "1",
+                       "--rollouts", "2", "--elites", "0", "--engine", "mujoco",
+                       "--out", str(tmp_path / "run"), "--no-plots"])
+    err = capsys.readouterr().err
+    assert code == 0 and (tmp_path / "run" / "policy.npz").is_file(), err
+    warnings = [line for line in err.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and "cannot use the compilation cache directory" in warnings[0]
+
+
+def test_the_scan_of_updates_runs_in_float64(x64):
+    """With jax_enable_x64 the costs are float64 and the state keeps its dtypes, as lax.scan's
+    carry must (the elites' costs used to come back float64 and stop the scan)."""
+    import jax
+    import numpy as np
+
+    from pi2jax import iteration as it
+    from pi2jax import learning
+    from pi2jax.tasks import make_task
+
+    task = make_task("examples.planar_dwell:make_task", n_rollouts=2, n_elite=1, duration=0.2)
+    state = it.init(task)
+    end, _, metrics = learning.jit_learn(task, state, jax.random.PRNGKey(0), n_updates=2)
+    assert metrics.cost.dtype == np.float64 and np.all(np.isfinite(metrics.cost))
+    assert jax.tree.map(lambda a: a.dtype, end) == jax.tree.map(lambda a: a.dtype, state)
+    assert int(end.update) == 2 and not np.array_equal(end.theta["traj"], state.theta["traj"])
