@@ -5,6 +5,12 @@ import os
 
 import pi2jax
 
+# The suite compiles at XLA's backend optimization level 1 instead of its default, 2: on these tasks
+# the iteration compiles in 30-50 % less time and runs as fast; its numbers match the default's to
+# float32 rounding (tests/test_runtime.py). Child processes inherit it; an XLA_FLAGS that names the
+# level wins.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=1".strip()
 pi2jax.configure_cpu(devices=2)  # before JAX starts; an XLA_FLAGS or JAX_NUM_CPU_DEVICES you set wins
 pi2jax.enable_compilation_cache(os.environ.get("PI2JAX_CACHE_DIR"))
 
@@ -17,8 +23,20 @@ def pytest_addoption(parser):
                      help="the full tier: also the tests marked slow (what CI runs)")
 
 
+SHARED_TASKS = ("phantom_task", "dwell_task")
+
+
 def pytest_collection_modifyitems(config, items):
     """The default tier leaves out the tests marked ``slow``; ``--full`` (or any ``-m``) keeps them."""
+    # the longest tests first: the two test processes then share out the short ones and end together
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)  # a stable sort
+    # the tests of one shared task run in one test process (--dist loadgroup), so that the functions
+    # they compile with it (the iteration, the evaluation) are compiled once, not once per process
+    for item in items:
+        for name in SHARED_TASKS:
+            if name in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(name))
+                break
     if config.getoption("--full") or config.getoption("markexpr"):
         return
     slow = [item for item in items if item.get_closest_marker("slow")]
@@ -38,6 +56,50 @@ def x64():
 
 @pytest.fixture(scope="session")
 def phantom_task():
+    """The Phantom with the CLI's settings (K = 4, no elites)."""
     from pi2jax.tasks import make_task
 
     return make_task("phantom_viapoint")
+
+
+@pytest.fixture(scope="session")
+def dwell_task():
+    """The example's task, 0.6 s (N = 150), K = 4 and one elite: short to compile, with elites."""
+    from pi2jax.tasks import make_task
+
+    return make_task("examples.planar_dwell:make_task", n_rollouts=4, n_elite=1, duration=0.6)
+
+
+# Where a test's time goes: with PI2JAX_TEST_COMPILE_LOG=FILE, each test process appends one JSON line
+# per test to FILE.<worker>: seconds spent tracing, lowering and compiling in it (this process only).
+_COMPILE_LOG = os.environ.get("PI2JAX_TEST_COMPILE_LOG")
+_EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace_s",
+           "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
+           "/jax/core/compile/backend_compile_duration": "compile_s",
+           "/jax/compilation_cache/cache_retrieval_time_sec": "cache_read_s"}
+_current = {}
+
+if _COMPILE_LOG:
+    import json
+    import time
+
+    def _listen(event, duration, **_):
+        name = _EVENTS.get(event)
+        if name and _current:
+            _current[name] = _current.get(name, 0.0) + duration
+            if name == "compile_s":
+                _current["compiles"] = _current.get("compiles", 0) + 1
+
+    jax.monitoring.register_event_duration_secs_listener(_listen)
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        _current.clear()
+        _current["test"] = item.nodeid
+        start = time.perf_counter()
+        yield
+        _current["wall_s"] = round(time.perf_counter() - start, 2)
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        with open(f"{_COMPILE_LOG}.{worker}", "a") as f:
+            f.write(json.dumps({k: round(v, 2) if isinstance(v, float) else v for k, v in _current.items()}) + "\n")
+        _current.clear()

@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FILES = ["README.md", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").glob("*.md"))]
 SHELL = ("bash", "sh", "console")
 # Files whose python blocks, or whose commands, take more than about 30 s on a 2-core CPU.
-SLOW_PYTHON = {"docs/library.md"}
+SLOW_PYTHON = {"docs/library.md", "README.md"}
 SLOW_COMMANDS = {"README.md", "docs/cli.md"}
 MAX_UPDATES = 10  # a pi2jax.train command with more updates is parsed, not run
 FENCE = re.compile(r"^(\s*)```\s*([\w+-]*)\s*$")

@@ -52,20 +52,21 @@ def test_new_numbers_do_not_recompile(phantom_task):
     assert it.jit_iteration._cache_size() == size
 
 
-def test_elites_are_the_best_rollouts_and_are_reused():
-    task = make_task("phantom_viapoint", n_rollouts=3, n_elite=2)
+def test_elites_are_the_best_rollouts_and_are_reused(dwell_task):
+    task = dwell_task  # K = 4 new roll-outs, E = 1 elite
+    k, e = task.spec.n_rollouts, task.spec.n_elite
     state = it.init(task)
     assert not np.any(np.asarray(state.elites.valid))
     state1, m1 = it.jit_iteration(task, state, jax.random.PRNGKey(0))
     assert np.all(np.asarray(state1.elites.valid))
-    costs = np.asarray(m1.rollout_costs)  # (K,) = 3 new + 2 (invalid) old elites
-    assert costs.shape == (5,)
-    best = np.sort(costs[:3])[:2]
+    costs = np.asarray(m1.rollout_costs)  # (K + E,) = 4 new + 1 (invalid) old elite
+    assert costs.shape == (k + e,)
+    best = np.sort(costs[:k])[:e]
     elite_totals = np.asarray(state1.elites.state_costs).sum(axis=1) + np.asarray(state1.elites.terminal_costs)
     np.testing.assert_allclose(np.sort(elite_totals), best, rtol=1e-4)
     state2, m2 = it.jit_iteration(task, state1, jax.random.PRNGKey(1))
     # the elites enter the second update with their old costs (control cost is zero here)
-    np.testing.assert_allclose(np.sort(np.asarray(m2.rollout_costs)[3:]), best, rtol=1e-4)
+    np.testing.assert_allclose(np.sort(np.asarray(m2.rollout_costs)[k:]), best, rtol=1e-4)
     # their samples are absolute (theta_old + eps_old): re-expressed against the new theta they are
     # the same roll-outs, so their re-simulated cost equals the stored one
     sample = {g: state1.elites.samples[g][0] for g in ("traj", "gain")}

@@ -10,10 +10,10 @@ from pi2jax import iteration as it
 from pi2jax.pi2 import Elites
 from pi2jax.tasks import make_task
 
-@pytest.fixture(scope="module")
-def dwell():
+@pytest.fixture
+def dwell(dwell_task):
     """The example's task, 0.6 s (N = 150) to keep compilation short; the dwell window is in it."""
-    return make_task("examples.planar_dwell:make_task", n_rollouts=4, n_elite=1, duration=0.6)
+    return dwell_task
 
 
 def toy_problem(n=60, b=6):
@@ -147,6 +147,7 @@ def test_scan_over_updates_is_the_clis_loop(dwell):
         np.testing.assert_allclose(np.asarray(state.theta[g]), np.asarray(loop_state.theta[g]), rtol=1e-4, atol=1e-3)
 
 
+@pytest.mark.slow  # full tier: the default tier's vmap-equals-loop is tests/test_pi2.py's
 def test_vmap_over_seeds_is_one_function_equal_to_single_runs(dwell):
     states, _, histories = learning.learn_seeds(dwell, it.init_seeds(dwell, 3), it.seed_keys(10, 3), 3)
     assert histories.cost.shape == (3, 3) and states.theta["traj"].shape == (3, *dwell.theta0["traj"].shape)
@@ -161,19 +162,17 @@ def test_vmap_over_seeds_is_one_function_equal_to_single_runs(dwell):
 def test_gradient_of_a_rollout_cost_is_finite_and_points_downhill():
     """MJX roll-outs are differentiable: d cost / d theta_traj, and a small step against it lowers the cost."""
     task = make_task("examples.planar_dwell:make_task", duration=0.2)  # N = 50
-    gain = task.theta0["gain"]
 
-    def cost(traj):
-        return it.evaluate(task, {"traj": traj, "gain": gain}).cost
+    def cost(theta):
+        return it.evaluate(task, theta).cost
 
-    value, grad = jax.jit(jax.value_and_grad(cost))(task.theta0["traj"])
-    grad = np.asarray(grad)
+    value, grads = jax.jit(jax.value_and_grad(cost))(task.theta0)  # both groups in one compile
+    grad = np.asarray(grads["traj"])
     assert np.all(np.isfinite(grad)) and np.linalg.norm(grad) > 0
+    assert np.all(np.isfinite(np.asarray(grads["gain"])))
     step = 1e-2 / np.linalg.norm(grad)
-    lower = jax.jit(cost)(task.theta0["traj"] - step * grad)
+    lower = jax.jit(cost)({**task.theta0, "traj": task.theta0["traj"] - step * grad})
     assert float(lower) < float(value)
-    grad_gain = jax.jit(jax.grad(lambda g: it.evaluate(task, {"traj": task.theta0["traj"], "gain": g}).cost))(gain)
-    assert np.all(np.isfinite(np.asarray(grad_gain)))
 
 
 def test_display_fields_never_recompile(dwell):

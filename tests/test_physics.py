@@ -80,16 +80,17 @@ def test_derivatives_through_the_step_equal_mjx_step(phantom_task):
     without constraint rows, as with mjx.step) equal those of mjx.step, with and without a limit."""
     from pi2jax.physics import mjx
 
+    def jvp(step, model, data):  # d qvel' / d qpos along ones; data an argument: one compile each
+        def speed(q):
+            return step(model, data.replace(qpos=q)).qvel
+
+        return jax.jvp(speed, (data.qpos,), (jnp.ones_like(data.qpos),))[1]
+
+    ours_fn = jax.jit(lambda model, data: jvp(physics.step, model, data))
+    theirs_fn = jax.jit(lambda model, data: jvp(mjx.step, model, data))
     for data in (phantom_task.data, _at_limit(phantom_task, 1, 0.01)):
-        def speed(step, q, data=data):
-            return step(phantom_task.model, data.replace(qpos=q)).qvel
-
-        tangent = jnp.ones_like(data.qpos)
-        def jvp(step, q, tangent=tangent, speed=speed):
-            return jax.jvp(lambda x: speed(step, x), (q,), (tangent,))[1]
-
-        ours = jax.jit(lambda q: jvp(physics.step, q))(data.qpos)
-        theirs = jax.jit(lambda q: jvp(mjx.step, q))(data.qpos)
+        ours = ours_fn(phantom_task.model, data)
+        theirs = theirs_fn(phantom_task.model, data)
         np.testing.assert_allclose(ours, theirs, rtol=1e-4, atol=1e-6)
         assert np.any(np.asarray(ours) != 0)
 

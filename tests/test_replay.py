@@ -19,15 +19,15 @@ def run(module, *args):
     return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, env=env, timeout=600)
 
 
-# The whole path, train CLI then replay CLI: the Phantom in the default tier, the door (contact) in the
-# full tier. Every task's committed seed-0 policy is replayed in C against its summary.json in
-# tests/test_reproduction.py.
-@pytest.mark.parametrize("name", ["phantom_viapoint", pytest.param("cbi_door", marks=pytest.mark.slow)])
+# The whole path, train CLI then replay CLI, on the Phantom with the CLI's defaults (the compiled
+# iteration the other CLI tests use). Every task's committed seed-0 policy is replayed in C against
+# its summary.json in tests/test_reproduction.py.
+@pytest.mark.parametrize("name", ["phantom_viapoint"])
 def test_replayed_cost_is_within_10_percent_of_mjx(tmp_path, capsys, name):
     from pi2jax import train
 
     out = tmp_path / name
-    code = train.main(["--task", name, "--updates", "2", "--rollouts", "2", "--elites", "1", "--out", str(out), "--no-plots"])
+    code = train.main(["--task", name, "--updates", "2", "--out", str(out), "--no-plots"])
     assert code == 0, capsys.readouterr().err
     capsys.readouterr()
     assert replay.main(["--policy", str(out / "policy.npz")]) == 0

@@ -62,8 +62,8 @@ def trained_policy(tmp_path_factory):
     from pi2jax import train
 
     out = tmp_path_factory.mktemp("run") / "phantom"
-    code = train.main(["--task", "phantom_viapoint", "--updates", "2", "--rollouts", "2",
-                       "--elites", "1", "--out", str(out), "--no-plots"])
+    code = train.main(["--task", "phantom_viapoint", "--updates", "2", "--out", str(out),
+                       "--no-plots"])
     assert code == 0
     return out / "policy.npz"
 

@@ -114,6 +114,7 @@ def test_bias_feedforward_adds_the_engines_bias_torque(tmp_path):
     assert biggest > 2e-3  # the bias is large enough for the check above to notice it missing
 
 
+@pytest.mark.slow  # full tier: the door's contact model compiles for minutes; the Phantom's is checked above
 def test_door_mjx_matches_numpy_pd_loop_with_mj_step():
     """Closed loop (open-loop torque replay of contact with static friction diverges after ~1.5 s even
     between two C solver settings): the door opens the same way in MJX and in MuJoCo's C engine."""

@@ -204,6 +204,7 @@ def test_training_goes_on_with_an_unusable_cache_directory(tmp_path, monkeypatch
     assert len(warnings) == 1 and "cannot use the compilation cache directory" in warnings[0]
 
 
+@pytest.mark.slow  # full tier: a compilation of its own (float64)
 def test_the_scan_of_updates_runs_in_float64(x64):
     """With jax_enable_x64 the costs are float64 and the state keeps its dtypes, as lax.scan's
     carry must (the elites' costs used to come back float64 and stop the scan)."""
@@ -220,3 +221,29 @@ def test_the_scan_of_updates_runs_in_float64(x64):
     assert metrics.cost.dtype == np.float64 and np.all(np.isfinite(metrics.cost))
     assert jax.tree.map(lambda a: a.dtype, end) == jax.tree.map(lambda a: a.dtype, state)
     assert int(end.update) == 2 and not np.array_equal(end.theta["traj"], state.theta["traj"])
+
+
+@pytest.mark.slow
+def test_the_suites_optimization_level_gives_the_defaults_numbers():
+    """conftest compiles at XLA's backend optimization level 1 (faster compilation); the iteration
+    it compiles gives the numbers of XLA's default level, 2, to float32 rounding."""
+    import jax
+    import numpy as np
+
+    from pi2jax import compiler_options
+    from pi2jax import iteration as it
+    from pi2jax.tasks import make_task
+
+    task = make_task("examples.planar_dwell:make_task", duration=0.2, n_elite=1)
+    args = (task, it.init(task), jax.random.PRNGKey(0))
+    lowered = it.jit_iteration.lower(*args)
+    results = []
+    for level in (1, 2):
+        options = {**compiler_options(), "xla_backend_optimization_level": level}
+        state, metrics = lowered.compile(compiler_options=options)(*args)
+        state, metrics = lowered.compile(compiler_options=options)(state, args[2])  # elites too
+        results.append(jax.device_get((state, metrics.rollout_costs)))
+    (s1, c1), (s2, c2) = results
+    np.testing.assert_allclose(c1, c2, rtol=1e-5)
+    for g in s1.theta:
+        np.testing.assert_allclose(s1.theta[g], s2.theta[g], rtol=1e-5, atol=1e-5)

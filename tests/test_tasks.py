@@ -8,31 +8,26 @@ from pi2jax import iteration as it
 from pi2jax.tasks import TASKS, make_task
 
 
-@pytest.mark.parametrize("name", [  # the Phantom in the default tier; the other tasks in the full tier
-    name if name == "phantom_viapoint" else pytest.param(name, marks=pytest.mark.slow) for name in sorted(TASKS)])
-def test_task_builds_and_its_initial_cost_is_the_sum_of_its_components(name):
+# The Phantom in the default tier; the other tasks in the full tier (--full). One compiled iteration
+# per task: its metrics carry the noiseless evaluation of theta0, which rides in the same batch.
+@pytest.mark.parametrize("name", [
+    name if name == "phantom_viapoint" else pytest.param(name, marks=pytest.mark.slow) for name in sorted(TASKS)
+])
+def test_task_builds_and_one_update_is_finite_and_keeps_the_gains_in_bounds(name):
     task = make_task(name)
     spec, info = task.spec, task.info
     assert spec.n_total >= 2
     assert task.theta0["traj"].shape == (spec.dmp.n_dofs, spec.dmp.n_basis)
     assert task.theta0["gain"].shape == (spec.dmp.n_dofs, spec.n_basis_gain)
-    ev = jax.device_get(it.jit_evaluate(task, task.theta0))
-    assert np.isfinite(ev.cost)
-    assert set(ev.components) == set(info.components)
-    np.testing.assert_allclose(float(ev.cost), sum(float(v) for v in ev.components.values()), rtol=1e-5)
-    # the initial gains are inside the bounds
-    kp = np.asarray(ev.plan.kp)
-    assert np.all(kp >= np.asarray(task.hyper.k_min) - 1e-6) and np.all(kp <= np.asarray(task.hyper.k_max) + 1e-6)
-
-
-# the Phantom in the default tier; the other tasks in the full tier (--full)
-@pytest.mark.parametrize("name", [
-    name if name == "phantom_viapoint" else pytest.param(name, marks=pytest.mark.slow) for name in sorted(TASKS)
-])
-def test_one_update_is_finite_and_keeps_the_gains_in_bounds(name):
-    task = make_task(name)
-    state, metrics = it.jit_iteration(task, it.init(task), jax.random.PRNGKey(0))
-    assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree.leaves(state.theta))
-    assert np.isfinite(float(metrics.cost)) and int(metrics.n_failed) == 0
+    state, metrics = jax.device_get(it.jit_iteration(task, it.init(task), jax.random.PRNGKey(0)))
+    # the initial policy: a finite cost, the sum of its components, initial gains inside the bounds
+    assert np.isfinite(metrics.cost)
+    assert set(metrics.components) == set(info.components)
+    np.testing.assert_allclose(float(metrics.cost), sum(float(v) for v in metrics.components.values()), rtol=1e-5)
     kp = np.asarray(metrics.evaluation.plan.kp)
     assert np.all(kp >= np.asarray(task.hyper.k_min) - 1e-6) and np.all(kp <= np.asarray(task.hyper.k_max) + 1e-6)
+    # the update: finite parameters, no failed roll-out, gains of the new policy inside the bounds
+    assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree.leaves(state.theta))
+    assert int(metrics.n_failed) == 0 and np.all(np.isfinite(metrics.rollout_costs[:spec.n_rollouts]))  # no elites yet
+    new_kp = np.asarray(jax.jit(it.plan)(task, state.theta).kp)  # DMP and gains only: no physics
+    assert np.all(new_kp >= np.asarray(task.hyper.k_min) - 1e-6) and np.all(new_kp <= np.asarray(task.hyper.k_max) + 1e-6)

@@ -20,14 +20,14 @@ def cli(*args, cwd=None):
 
 def test_cli_writes_history_policy_and_figures(tmp_path):
     out = tmp_path / "run"
-    r = cli("--task", "phantom_viapoint", "--updates", "3", "--rollouts", "2", "--seed", "1", "--out", str(out), cwd=tmp_path)
+    r = cli("--task", "phantom_viapoint", "--updates", "3", "--seed", "1", "--out", str(out), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "warp" not in r.stdout + r.stderr
     assert "compiled in" in r.stderr and "cost" in r.stderr
     with open(out / "history.csv") as f:
         rows = list(csv.DictReader(f))
     assert [int(row["update"]) for row in rows] == [0, 1, 2, 3]
-    assert [int(row["rollouts"]) for row in rows] == [0, 2, 4, 6]
+    assert [int(row["rollouts"]) for row in rows] == [0, 4, 8, 12]
     for row in rows:
         total = float(row["cost"])
         parts = sum(float(row[f"cost_{c}"]) for c in ("via", "gain", "acc"))

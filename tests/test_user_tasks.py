@@ -57,14 +57,14 @@ def test_a_user_task_trains_resumes_and_replays(tmp_path, capsys):
 @pytest.mark.slow  # full tier: learn_seeds equals single runs in test_library_api.py
 def test_seeds_train_together_and_match_single_runs(tmp_path, capsys):
     out = tmp_path / "seeds"
-    code, err = run_cli(["--task", DWELL, "--updates", "3", "--seeds", "3", "--seed", "5", "--out", str(out)], capsys)
+    code, err = run_cli(["--task", DWELL, "--updates", "3", "--seeds", "2", "--seed", "5", "--out", str(out)], capsys)
     assert code == 0, err
-    assert "3 seeds (5-7)" in err and "median over 3 seeds" in err
+    assert "2 seeds (5-6)" in err and "median over 2 seeds" in err  # the program of --seeds 2 runs
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["seeds"] == [5, 6, 7] and summary["cost_final_q25"] <= summary["cost_final_median"] <= summary["cost_final_q75"]
+    assert summary["seeds"] == [5, 6] and summary["cost_final_q25"] <= summary["cost_final_median"] <= summary["cost_final_q75"]
     assert (out / "learning_curve.png").read_bytes()[:4] == b"\x89PNG"
-    finals = [float(history(out / f"seed_{s}" / "history.csv")[-1]["cost"]) for s in (5, 6, 7)]
-    assert len(set(finals)) == 3  # independent learners
+    finals = [float(history(out / f"seed_{s}" / "history.csv")[-1]["cost"]) for s in (5, 6)]
+    assert len(set(finals)) == 2  # independent learners
     single = tmp_path / "single"
     code, err = run_cli(["--task", DWELL, "--updates", "3", "--seed", "6", "--out", str(single), "--no-plots"], capsys)
     assert code == 0, err
