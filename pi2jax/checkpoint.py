@@ -1,28 +1,49 @@
-"""Checkpoints of a training run: the whole learner state, written atomically (temporary file, then rename).
+"""Checkpoints of a training run: what the next call of the iteration needs, written atomically.
 
-A checkpoint holds what the next call of the iteration needs and what the run has produced so far:
-the PI² state (theta, update count, elite roll-outs), the PRNG key, the index of the next call, the
-failed-roll-out count of the last update, the history rows and the snapshots for the figures, and the
-run's configuration (so that a resume with another task or setting is refused).
+A checkpoint (``DIR/checkpoint.npz``, an uncompressed ``np.savez`` archive) holds the PI² state
+(theta, update count, elite roll-outs), the PRNG key, the index of the next call, the failed-roll-out
+count and skip flag of the last update, the snapshots kept for the figures, the run's configuration
+(so that a resume with another task or setting is refused) and what the run ran on (JAX device
+count, x64, versions), in member ``meta`` (JSON). The history is not in it: it is the run's
+``history.csv``, appended as the run goes (:mod:`pi2jax.recorder`). Checkpoints written before
+that (their meta holds "rows") still load, with their rows.
+
+:func:`load` trusts nothing in the file: it checks the members' names, the dtypes, shapes and sizes
+their headers declare against their stored sizes (and against the shapes the caller expects) before
+reading any data, reads with ``allow_pickle=False``, and refuses non-finite parameters.
 """
 
 from __future__ import annotations
 
 import json
-import os
+import re
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from pi2jax import rundir
+
 FILE = "checkpoint.npz"
+FORMAT = 2  # meta "format"; a checkpoint without one is of the first format (its meta holds "rows")
 _ELITES = ("state_costs", "terminal_costs", "valid")  # stored as elite_<name>
+SNAPSHOT_FIELDS = ("q", "q_d", "kp", "sites", "qpos")
+REQUIRED_SNAPSHOT_FIELDS = ("q", "q_d", "kp", "sites")  # checkpoints before "qpos" lack it
+MAX_META_BYTES = 64 << 20  # the JSON meta (a checkpoint of the first format holds every history row)
+MAX_MEMBER_BYTES = 1 << 30  # any other member whose shape the caller did not give
+_NAME = re.compile(r"^[A-Za-z0-9_]+\.npy$")
 
 
-def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed, rows: list, snapshots, skipped=0) -> Path:
-    """Write ``directory/checkpoint.npz`` atomically. state: a LearnerState (NumPy or JAX arrays; with a
-    leading seed axis S for S learners); n_failed, rows: JSON-able (an int and a list of row dicts, or
-    one per learner); skipped: like n_failed, whether the last update was skipped;
-    snapshots: {update: {"q", "q_d", "kp", "sites", "qpos"}} (arrays), or a list of S of those."""
+def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed, snapshots,
+         skipped=0, runtime: dict | None = None, rows=None) -> Path:
+    """Write ``directory/checkpoint.npz`` atomically (a unique temporary file, fsync, rename).
+
+    state: a LearnerState (NumPy or JAX arrays; with a leading seed axis S for S learners);
+    key: (2,) or (S, 2); n_failed, skipped: ints, or lists of S ints (the last update's failed
+    roll-outs and whether it was skipped); snapshots: {update: {"q", "q_d", "kp", "sites", "qpos"}}
+    (arrays), or a list of S of those; runtime: what the run ran on (JSON-able), checked on
+    resume; rows: not stored (the history is the run's history.csv), accepted for older callers."""
+    del rows
     arrays = {f"theta_{g}": np.asarray(v) for g, v in state.theta.items()}
     arrays |= {f"elite_samples_{g}": np.asarray(v) for g, v in state.elites.samples.items()}
     arrays |= {f"elite_{name}": np.asarray(getattr(state.elites, name)) for name in _ELITES}
@@ -32,42 +53,233 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed,
         prefix = f"snap{s}_" if per_learner else "snap_"
         arrays |= {f"{prefix}{u}_{k}": np.asarray(v) for u, snap in snaps.items() for k, v in snap.items()}
     updates = [sorted(int(u) for u in snaps) for snaps in (snapshots if per_learner else [snapshots])]
-    meta = {"config": config, "next_call": int(next_call), "n_failed": n_failed, "skipped": skipped, "rows": rows,
-            "snapshots": updates if per_learner else updates[0], "per_learner": per_learner}
+    meta = {"format": FORMAT, "config": config, "next_call": int(next_call), "n_failed": n_failed,
+            "skipped": skipped, "snapshots": updates if per_learner else updates[0],
+            "per_learner": per_learner, "runtime": runtime}
     path = Path(directory) / FILE
-    tmp = path.with_suffix(".npz.tmp")
-    with open(tmp, "wb") as f:
+    with rundir.atomic_file(path) as f:  # a reader sees the old checkpoint or the new one, never half
         np.savez(f, key=np.asarray(key), meta=np.array(json.dumps(meta)), **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)  # atomic on POSIX: a reader sees the old checkpoint or the new one, never half
     return path
 
 
-def load(directory: Path) -> dict:
-    """Read ``directory/checkpoint.npz``: {"config", "next_call", "n_failed", "rows", "snapshots", "key",
-    "state": {"theta": {group: array}, "update": array, "elites": {"samples": {group: array},
-    "state_costs", "terminal_costs", "valid": array}}}, as :func:`save` was given them. Raises ValueError (one line) when it is missing or unreadable."""
+class _Archive:
+    """The members of a checkpoint, checked from their headers alone: {name: (shape, dtype)}."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.zip = zipfile.ZipFile(path)
+        self.members: dict[str, tuple[tuple, np.dtype]] = {}
+        infos = self.zip.infolist()
+        if len(infos) > 100_000:
+            raise ValueError(f"{path} has {len(infos)} members")
+        for info in infos:
+            if not _NAME.match(info.filename) or info.filename[:-4] in self.members:
+                raise ValueError(f"{path} has an unexpected member {info.filename!r}")
+            with self.zip.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                read = {(1, 0): np.lib.format.read_array_header_1_0,
+                        (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+                if read is None:
+                    raise ValueError(f"{path}: member {info.filename} has an unknown format")
+                shape, fortran, dtype = read(f, max_header_size=10_000)
+                header = f.tell()
+            name = info.filename[:-4]
+            if dtype.hasobject or dtype.fields is not None or dtype.kind not in "biufU":
+                raise ValueError(f"{path}: member {name} has dtype {dtype}, not a plain number array")
+            size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize if shape else dtype.itemsize
+            if info.file_size != header + size:
+                what = "more" if info.file_size > header + size else "fewer"
+                raise ValueError(f"{path}: member {name} holds {what} bytes ({info.file_size}) than "
+                                 f"its header says ({header + size})")
+            self.members[name] = (tuple(shape), dtype)
+
+    def read(self, name: str) -> np.ndarray:
+        with self.zip.open(f"{name}.npy") as f:
+            return np.lib.format.read_array(f, allow_pickle=False)
+
+    def bytes_of(self, name: str) -> int:
+        shape, dtype = self.members[name]
+        return int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+
+    def close(self):
+        self.zip.close()
+
+
+def _open(directory) -> _Archive:
     path = Path(directory) / FILE
     if not path.is_file():
         raise ValueError(f"{directory} holds no checkpoint ({FILE})")
     try:
-        with np.load(path) as z:
-            data = {k: z[k] for k in z.files}
-        meta = json.loads(str(data.pop("meta")))
-    except Exception as err:  # a damaged file: say which, in one line
+        return _Archive(path)
+    except ValueError:
+        raise
+    except Exception as err:  # not a zip file, a truncated one, a damaged header: one line
         raise ValueError(f"cannot read {path}: {type(err).__name__}") from None
-    groups = sorted(k[len("theta_"):] for k in data if k.startswith("theta_"))
+
+
+def _meta(archive: _Archive) -> dict:
+    path = archive.path
+    if "meta" not in archive.members:
+        raise ValueError(f"{path} lacks its meta member")
+    shape, dtype = archive.members["meta"]
+    if shape != () or dtype.kind != "U" or archive.bytes_of("meta") > MAX_META_BYTES:
+        raise ValueError(f"{path}: member meta is not a JSON string of at most {MAX_META_BYTES >> 20} MiB")
+    try:
+        meta = json.loads(str(archive.read("meta")))
+    except Exception as err:
+        raise ValueError(f"{path}: its meta is not readable JSON ({type(err).__name__})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: its meta is not a JSON object")
+    _check_meta(meta, path)
+    return meta
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _ints(v) -> bool:
+    """An int, or a list of them (one per learner)."""
+    return _is_int(v) or (isinstance(v, list) and all(_is_int(x) for x in v))
+
+
+def _check_meta(meta: dict, path) -> None:
+    """One-line ValueError for a meta with missing fields or fields of the wrong type."""
+    per_learner = meta.get("per_learner", False)
+    checks = {
+        "config": lambda v: isinstance(v, dict),
+        "next_call": lambda v: _is_int(v) and v >= 0,
+        "per_learner": lambda v: isinstance(v, bool),
+        "snapshots": lambda v: isinstance(v, list) and all(
+            isinstance(x, list) and all(_is_int(u) and u >= 0 for u in x) if per_learner
+            else _is_int(x) and x >= 0 for x in v),
+        "n_failed": _ints,
+    }
+    for field, ok in checks.items():
+        if field == "per_learner" and field not in meta:
+            continue
+        if field not in meta:
+            raise ValueError(f"{path} lacks the field {field!r}")
+        if not ok(meta[field]):
+            raise ValueError(f"{path}: field {field!r} is not what a checkpoint holds: {str(meta[field])[:60]!r}")
+    if not _ints(meta.get("skipped", 0)):
+        raise ValueError(f"{path}: field 'skipped' is not what a checkpoint holds")
+    if "rows" in meta and not (isinstance(meta["rows"], list)):
+        raise ValueError(f"{path}: field 'rows' is not a list")
+    if meta.get("runtime") is not None and not isinstance(meta["runtime"], dict):
+        raise ValueError(f"{path}: field 'runtime' is not a JSON object")
+
+
+def read_meta(directory) -> dict:
+    """The meta of ``directory/checkpoint.npz`` (config, next_call, n_failed, skipped, snapshots,
+    per_learner, runtime, and rows in a checkpoint of the first format), every member's header
+    checked, no array read. Raises ValueError (one line) when it is missing, unreadable or
+    malformed."""
+    archive = _open(directory)
+    try:
+        return _meta(archive)
+    finally:
+        archive.close()
+
+
+def expected_members(state, key) -> dict:
+    """{member name: (shape, dtype)} of a checkpoint of ``state`` (a LearnerState of NumPy or JAX
+    arrays, or anything with their ``shape`` and ``dtype``) and ``key``: what :func:`load` checks a
+    checkpoint against."""
+    def spec(x):
+        return tuple(x.shape), np.dtype(x.dtype)
+
+    out = {f"theta_{g}": spec(v) for g, v in state.theta.items()}
+    out |= {f"elite_samples_{g}": spec(v) for g, v in state.elites.samples.items()}
+    out |= {f"elite_{name}": spec(getattr(state.elites, name)) for name in _ELITES}
+    return out | {"update": spec(state.update), "key": spec(key)}
+
+
+def load(directory: Path, expect: dict | None = None, snapshot_shapes: dict | None = None) -> dict:
+    """Read ``directory/checkpoint.npz``: {"config", "next_call", "n_failed", "skipped",
+    "snapshots", "runtime", "key", "state": {"theta": {group: array}, "update": array, "elites":
+    {"samples": {group: array}, "state_costs", "terminal_costs", "valid": array}}}, and "rows" in
+    a checkpoint of the first format.
+
+    expect: {member: (shape, dtype)} (:func:`expected_members`) that the state's and key's members
+    must match exactly; snapshot_shapes: {field: shape, None for any length} that each snapshot's
+    arrays must match. Everything is checked before any array is read. Raises ValueError (one
+    line) when the file is missing, unreadable, malformed, of another shape, or holds non-finite
+    parameters or elite costs."""
+    archive = _open(directory)
+    try:
+        return _load(archive, expect, snapshot_shapes)
+    except ValueError:
+        raise
+    except Exception as err:  # a damaged member found while reading it: one line
+        raise ValueError(f"cannot read {archive.path}: {type(err).__name__}") from None
+    finally:
+        archive.close()
+
+
+def _load(archive: _Archive, expect, snapshot_shapes) -> dict:
+    path, members = archive.path, archive.members
+    meta = _meta(archive)
+    per_learner = meta.pop("per_learner", False)
+    groups = sorted(k[len("theta_"):] for k in members if k.startswith("theta_"))
+    names = {f"theta_{g}" for g in groups} | {f"elite_samples_{g}" for g in groups}
+    names |= {f"elite_{name}" for name in _ELITES} | {"update", "key", "meta"}
+    snaps = [(f"snap{s}_", ups) for s, ups in enumerate(meta["snapshots"])] if per_learner \
+        else [("snap_", meta["snapshots"])]
+    snap_members = {k for k in members if k.startswith("snap")}
+    for prefix, ups in snaps:
+        for u in ups:
+            fields = [k for k in snap_members if k.startswith(f"{prefix}{u}_")
+                      and k[len(f"{prefix}{u}_"):] in SNAPSHOT_FIELDS]
+            names |= set(fields) | {f"{prefix}{u}_{f}" for f in REQUIRED_SNAPSHOT_FIELDS}
+    missing = sorted(names - set(members))
+    if not groups or missing:
+        raise ValueError(f"{path} lacks member {(missing or ['theta_*'])[0]}")
+    extra = sorted(set(members) - names)
+    if extra:
+        raise ValueError(f"{path} has an unexpected member {extra[0]!r}")
+    kinds = {"update": "iu", "key": "u", "elite_valid": "b"}
+    for name in names - {"meta"}:
+        shape, dtype = members[name]
+        if dtype.kind not in kinds.get(name, "f"):
+            raise ValueError(f"{path}: member {name} has dtype {dtype}, which a checkpoint does not hold")
+        if expect is not None and name in expect and (shape, dtype) != tuple(expect[name]):
+            want = expect[name]
+            raise ValueError(f"{path}: member {name} is {dtype}{list(shape)}, this task's run needs "
+                             f"{np.dtype(want[1])}{list(want[0])}; the checkpoint does not fit the task as configured")
+        if name.startswith("snap") and snapshot_shapes is not None:
+            field = next(f for f in sorted(SNAPSHOT_FIELDS, key=len, reverse=True) if name.endswith("_" + f))
+            want = snapshot_shapes.get(field)
+            if want is not None and (len(want) != len(shape) or any(
+                    w is not None and w != n for w, n in zip(want, shape))):
+                raise ValueError(f"{path}: snapshot member {name} has shape {list(shape)}, not {list(want)}")
+        limit = MAX_MEMBER_BYTES if expect is None or name not in expect else archive.bytes_of(name)
+        if archive.bytes_of(name) > limit:
+            raise ValueError(f"{path}: member {name} is larger ({archive.bytes_of(name)} bytes) than a checkpoint's")
+    if expect is not None:
+        unknown = sorted(k for k in expect if k not in members)
+        if unknown:
+            raise ValueError(f"{path} lacks member {unknown[0]}; the checkpoint does not fit the task as configured")
+    data = {k: archive.read(k) for k in sorted(names - {"meta"})}
+    for g in groups:
+        if not np.all(np.isfinite(data[f"theta_{g}"])):
+            raise ValueError(f"{path} holds non-finite parameters (theta_{g}); it cannot be resumed")
+    valid = data["elite_valid"]
+    for name in (*(f"elite_samples_{g}" for g in groups), "elite_state_costs", "elite_terminal_costs"):
+        x = data[name]
+        if x.shape[:valid.ndim] != valid.shape:
+            raise ValueError(f"{path}: member {name} has shape {list(x.shape)}, which does not fit elite_valid {list(valid.shape)}")
+        if not np.all(np.isfinite(x[valid])):
+            raise ValueError(f"{path} holds non-finite values in {name} of a valid elite; it cannot be resumed")
     elites = {"samples": {g: data[f"elite_samples_{g}"] for g in groups}}
     elites |= {name: data[f"elite_{name}"] for name in _ELITES}
     state = {"theta": {g: data[f"theta_{g}"] for g in groups}, "update": data["update"], "elites": elites}
-    if meta.pop("per_learner", False):
-        snapshots = [{u: _snapshot(data, f"snap{s}_{u}_") for u in ups}
-                     for s, ups in enumerate(meta["snapshots"])]
-    else:
-        snapshots = {u: _snapshot(data, f"snap_{u}_") for u in meta["snapshots"]}
-    meta.setdefault("skipped", 0)
-    return {**meta, "snapshots": snapshots, "key": data["key"], "state": state}
+    snapshots = [{u: _snapshot(data, f"{prefix}{u}_") for u in ups} for prefix, ups in snaps]
+    meta.setdefault("skipped", [0] * len(meta["n_failed"]) if isinstance(meta["n_failed"], list) else 0)
+    meta.setdefault("runtime", None)
+    meta.pop("format", None)
+    return {**meta, "snapshots": snapshots if per_learner else snapshots[0], "key": data["key"],
+            "state": state}
 
 
 def _snapshot(data: dict, prefix: str) -> dict:

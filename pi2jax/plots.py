@@ -245,10 +245,15 @@ def _figure(path: str | os.PathLike, width_in: float, height_in: float) -> Itera
 
 
 def _save(fig, path: str | os.PathLike) -> None:
+    """Save ``fig`` as a PNG atomically (a unique temporary file renamed over ``path``): a reader
+    or a killed process finds the old figure or the new one, whole."""
+    from pi2jax import rundir
+
     parent = os.path.dirname(os.fspath(path))
     if parent:
         os.makedirs(parent, exist_ok=True)
-    fig.savefig(path, dpi=DPI, format="png")
+    with rundir.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=DPI, format="png")
 
 
 def _grid(n_panels: int, max_cols: int = MAX_COLUMNS) -> tuple[int, int]:

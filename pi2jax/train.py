@@ -1,24 +1,29 @@
 """Command line: ``python -m pi2jax.train --task phantom_viapoint``.
 
-The thin layer around the compiled core: arguments, progress, signals. What a run keeps and writes
-is :class:`pi2jax.recorder.Recorder`'s; its figures are :func:`pi2jax.plots.write_run_figures`'s.
-No maths here.
+The thin layer around the compiled core: arguments, progress, signals, the run directory. What a run
+keeps and writes is :class:`pi2jax.recorder.Recorder`'s; its figures are
+:func:`pi2jax.plots.write_run_figures`'s; its directory's lock and atomic writes are
+:mod:`pi2jax.rundir`'s. No maths here.
+
+A run owns its directory from before it writes anything to its end (:class:`pi2jax.rundir.Lock`).
+SIGINT and SIGTERM are caught from the first line of :func:`main` on: during start-up and
+compilation they stop the run at once (one line, exit 130); from the first update on they stop it
+after the current update, and during the final writes those are finished first (docs/cli.md).
+JAX and MuJoCo are imported inside :func:`main`, after the handlers are in place.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
-import numpy as np
-
-from pi2jax import _runtime, cli
-from pi2jax.native_engine import ENGINES
-from pi2jax.recorder import Recorder
+from pi2jax import cli, rundir
 from pi2jax.tasks import TASKS, factory
 
 PROG = "python -m pi2jax.train"
@@ -28,6 +33,8 @@ CONFIG = ("task", "seed", "seeds", "n_rollouts", "n_elite", "bound_gain_weights"
 
 
 def parser() -> argparse.ArgumentParser:
+    from pi2jax.native_engine import ENGINES  # imports JAX and MuJoCo: inside, after main's handlers
+
     p = cli.Parser(prog=PROG, description="Learn a trajectory and gain schedule with PI² (Buchli et al. 2011).")
     p.add_argument("--task", help=f"one of: {', '.join(sorted(TASKS))}, or module.path:function returning a Task "
                                   "(with --resume: taken from the run)")
@@ -66,43 +73,157 @@ def _progress(u, total, cost, components, stream=None, label="cost"):
     stream.flush()
 
 
+class _Interrupted(BaseException):
+    """A SIGINT or SIGTERM during start-up, raised by :class:`_Signals`' handler."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _Signals:
+    """SIGINT and SIGTERM for the whole of :func:`main`: a context manager that installs their
+    handler and restores the previous ones.
+
+    During start-up (imports, checks, compilation) a signal stops the run at once, except inside
+    :meth:`held` (writes that must not be cut short), where it does so at the block's end: with
+    ``exit_at_once`` (the command) the process ends there, with the start-up message and exit code
+    130, as it would on SIGKILL, which start-up is made to survive (an exception raised from a
+    signal handler can surface anywhere: in a garbage-collector callback, or wrapped by an import,
+    as a traceback); without it (``main`` called in a caller's process) it raises
+    :class:`_Interrupted`. From :meth:`defer` on (the updates, the final writes) a signal is only
+    recorded in :attr:`received`, for the loop to stop after the current update."""
+
+    def __init__(self, exit_at_once: bool = False):
+        self.received: list[int] = []
+        self.exit_at_once, self.then = exit_at_once, ""  # then: what the start-up message adds
+        self._raising, self._held, self._previous = True, 0, {}
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is threading.main_thread():  # only there can Python set them
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._previous[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._previous.items():
+            # the command ends now: a signal while Python shuts down must not print a traceback
+            signal.signal(s, signal.SIG_IGN if self.exit_at_once else handler)
+
+    def _handle(self, signum, frame) -> None:
+        self.received.append(signum)
+        if self._raising and not self._held:
+            self._stop(signum)
+
+    def start_up_message(self, signum: int) -> str:
+        name = signal.Signals(signum).name
+        return f"{PROG}: {name} during start-up: stopped before the first update{self.then}"
+
+    def _stop(self, signum: int) -> None:
+        if self.exit_at_once:
+            os.write(2, (self.start_up_message(signum) + "\n").encode())  # not print: no reentrancy
+            os._exit(130)
+        raise _Interrupted(signum)
+
+    @contextlib.contextmanager
+    def held(self):
+        self._held += 1
+        try:
+            yield
+        finally:
+            self._held -= 1
+        if self.received and self._raising and not self._held:
+            self._stop(self.received[0])
+
+    def defer(self) -> None:
+        self._raising = False
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.received[0]).name
+
+
 def _error(message: str) -> int:
     return cli.error(PROG, message)
 
 
-def _resolve(args):
-    """Settings of a new run, or of the run in --resume checked against what was given. Returns
-    (settings dict, checkpoint or None, output directory); raises ValueError with a one-line message."""
+def _holds_run(out: Path) -> bool:
+    """Whether ``out`` holds a run's files (its own or a learner's ``seed_*`` directory's)."""
     from pi2jax import checkpoint
 
-    given = {"task": args.task, "seed": args.seed, "seeds": args.seeds, "n_rollouts": args.rollouts, "n_elite": args.elites,
-             "bound_gain_weights": args.bound_gain_weights, "engine": args.engine}
-    if args.resume is None:
-        if args.task is None:
-            raise ValueError("the following arguments are required: --task (or --resume DIR)")
-        factory(args.task)  # unknown task or unimportable module: a one-line error before anything is written
-        out = args.out or Path("runs") / args.task.replace(":", "_").split(".")[-1]
-        if out.exists() and not out.is_dir():
-            raise ValueError(f"--out {out} exists and is not a directory")
-        if out.exists() and any((out / f).exists() for f in (*OUTPUTS, checkpoint.FILE)) and not args.overwrite:
-            raise ValueError(f"{out} already holds a run; pass --resume {out}, --overwrite or another --out")
-        seed, seeds = args.seed or 0, args.seeds or 1
-        if seed + seeds - 1 > 2**32 - 1:
-            raise ValueError(f"--seed {seed} with --seeds {seeds} goes past the largest seed, 4294967295")
-        settings = {**given, "seed": seed, "seeds": seeds, "bound_gain_weights": bool(args.bound_gain_weights),
-                    "engine": args.engine or "mjx", "updates": args.updates or 100}
-        return settings, None, out
-    if args.out is not None and args.out != args.resume:
-        raise ValueError("give --resume DIR or --out DIR, not two different directories")
-    ck = checkpoint.load(args.resume)
-    cfg = {"seeds": 1, **ck["config"]}
+    names = (*OUTPUTS, checkpoint.FILE)
+    if any((out / f).exists() for f in names):
+        return True
+    return any(d.is_dir() and any((d / f).exists() for f in names) for d in out.glob("seed_*"))
+
+
+def _new_run(args):
+    """Settings and directory of a new run; ValueError (one line) for anything that keeps it from
+    starting. Writes nothing (the task's module is imported: the user named it)."""
+    if args.task is None:
+        raise ValueError("the following arguments are required: --task (or --resume DIR)")
+    factory(args.task)  # unknown task or unimportable module: a one-line error before anything is written
+    out = args.out or Path("runs") / args.task.replace(":", "_").split(".")[-1]
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a directory")
+    if out.is_dir() and _holds_run(out) and not args.overwrite:
+        raise ValueError(f"{out} already holds a run; pass --resume {out}, --overwrite or another --out")
+    seed, seeds = args.seed or 0, args.seeds or 1
+    if seed + seeds - 1 > 2**32 - 1:
+        raise ValueError(f"--seed {seed} with --seeds {seeds} goes past the largest seed, 4294967295")
+    settings = {"task": args.task, "seed": seed, "seeds": seeds, "n_rollouts": args.rollouts,
+                "n_elite": args.elites, "bound_gain_weights": bool(args.bound_gain_weights),
+                "engine": args.engine or "mjx", "updates": args.updates or 100}
+    return settings, out
+
+
+def _check_config(cfg: dict, path) -> None:
+    """One-line ValueError unless a checkpoint's config names a run this CLI can make."""
+    from pi2jax.native_engine import ENGINES
+
+    def is_int(lo, hi=None):
+        return lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= lo and (hi is None or v <= hi)
+
+    kinds = {"task": lambda v: isinstance(v, str) and v != "", "seed": is_int(0, 2**32 - 1),
+             "seeds": is_int(1, 4096), "n_rollouts": is_int(2), "n_elite": is_int(0),
+             "bound_gain_weights": lambda v: isinstance(v, bool), "engine": lambda v: v in ENGINES,
+             "updates": is_int(1)}
+    for name, ok in kinds.items():
+        if name not in cfg:
+            raise ValueError(f"{path}: its config lacks {name!r}")
+        if not ok(cfg[name]):
+            raise ValueError(f"{path}: its config has {name} = {cfg[name]!r}, which no run has")
+
+
+def _resume(args, meta: dict, out: Path) -> dict:
+    """Settings of the run in ``out`` (from its checkpoint's ``meta``) checked against what was
+    given: the same settings, an ``--updates`` it can reach, a task that may be imported.
+    ValueError (one line) otherwise; nothing read but the meta, nothing written."""
+    from pi2jax import checkpoint
+
+    path = out / checkpoint.FILE
+    cfg = {"seeds": 1, **meta["config"]}
+    _check_config(cfg, path)
+    per = (lambda v: isinstance(v, list) and len(v) == cfg["seeds"]) if cfg["seeds"] > 1 \
+        else (lambda v: isinstance(v, int))
+    if meta.get("per_learner", False) != (cfg["seeds"] > 1) or not (
+            per(meta["n_failed"]) and per(meta.get("skipped", [0] * cfg["seeds"] if cfg["seeds"] > 1 else 0))
+            and (cfg["seeds"] == 1 or len(meta["snapshots"]) == cfg["seeds"])):
+        raise ValueError(f"{path}: its learners do not match its config's seeds = {cfg['seeds']}")
+    given = {"task": args.task, "seed": args.seed, "seeds": args.seeds, "n_rollouts": args.rollouts,
+             "n_elite": args.elites, "bound_gain_weights": args.bound_gain_weights, "engine": args.engine}
     for name, value in given.items():
         if value is not None and value != cfg[name]:
-            raise ValueError(f"--resume {args.resume} holds a run with {name} = {cfg[name]!r}, not {value!r}")
+            raise ValueError(f"--resume {out} holds a run with {name} = {cfg[name]!r}, not {value!r}")
     settings = {**cfg, "updates": args.updates or cfg["updates"]}
-    if ck["next_call"] > settings["updates"] + 1:
-        raise ValueError(f"--resume {args.resume} is past update {settings['updates']} already; pass a larger --updates")
-    return settings, ck, args.resume
+    done = meta["next_call"]
+    if settings["updates"] < done:
+        raise ValueError(f"--resume {out} has made {done} updates already; pass --updates {done} "
+                         f"(its final files again) or more")
+    if cfg["task"] not in TASKS and args.task is None:
+        raise ValueError(f"the run in {out} is of task {cfg['task']!r}, which is not built in; pass "
+                         f"--task {cfg['task']} to import its module")
+    return settings
 
 
 def _build_task(settings):
@@ -127,29 +248,78 @@ def _build_task(settings):
     return use_engine(task, settings["engine"])
 
 
-def _initial_state(task, settings, ck, out):
-    """(state, key) of a new run, or of the run in checkpoint ``ck`` (from directory ``out``);
-    ValueError (one line) when the checkpoint's state does not fit the task as configured."""
+def _runtime_info(mesh, engine: str) -> dict:
+    """What the run runs on that changes its results: the JAX devices its roll-outs (or learners)
+    are split over (the mjx engine), of how many, the platform, x64; and the versions."""
+    import jax
+    import jaxlib
+    import mujoco
+    import numpy as np
+
+    import pi2jax
+
+    return {"devices": (mesh.size if mesh is not None else 1) if engine == "mjx" else None,
+            "local_devices": jax.local_device_count(), "platform": jax.default_backend(),
+            "x64": bool(jax.config.jax_enable_x64),
+            "versions": {"pi2jax": pi2jax.__version__, "jax": jax.__version__,
+                         "jaxlib": jaxlib.__version__, "mujoco": mujoco.__version__,
+                         "numpy": np.__version__}}
+
+
+def _check_runtime(saved, now: dict, out: Path, what: str = "roll-outs") -> None:
+    """ValueError (one line) when the run in ``out`` ran on something that gives other results
+    than this process (device count, platform, x64); a note on stderr when it does not say, or
+    when versions differ."""
+    if not isinstance(saved, dict):
+        print(f"{PROG}: note: the checkpoint in {out} does not record the JAX devices it ran on; "
+              "resumed on another count its run differs from an uninterrupted one", file=sys.stderr)
+        return
+    if saved.get("platform") != now["platform"]:
+        raise ValueError(f"--resume {out}: the run ran on JAX platform {saved.get('platform')!r}, this "
+                         f"process on {now['platform']!r}; set JAX_PLATFORMS={saved.get('platform')} to resume it")
+    if now["devices"] is not None and saved.get("devices") != now["devices"]:
+        n = saved.get("local_devices", saved.get("devices"))
+        raise ValueError(f"--resume {out}: the run split its {what} over {saved.get('devices')} JAX "
+                         f"devices and this process would split them over {now['devices']} (of its "
+                         f"{now['local_devices']}), which changes the results; resume it with "
+                         f"JAX_NUM_CPU_DEVICES={n}")
+    if saved.get("x64") != now["x64"]:
+        flag = "1" if saved.get("x64") else "0"
+        raise ValueError(f"--resume {out}: the run ran with jax_enable_x64 = {saved.get('x64')}, this "
+                         f"process with {now['x64']}; resume it with JAX_ENABLE_X64={flag}")
+    if saved.get("versions") != now["versions"]:
+        was = saved.get("versions") or {}
+        changed = [f"{k} {was.get(k)} -> {v}" for k, v in now["versions"].items() if was.get(k) != v]
+        print(f"{PROG}: note: the run in {out} was made with other versions ({', '.join(changed)}); "
+              "its resumed run may differ from an uninterrupted one", file=sys.stderr)
+
+
+def _initial_state(task, settings, out, resuming: bool):
+    """(state, key, checkpoint) of a new run (checkpoint None), or of the run in ``out`` read from
+    its checkpoint, checked against the task as configured before any array is read; ValueError
+    (one line) when it does not fit."""
     import jax
     import jax.numpy as jnp
 
+    from pi2jax import checkpoint
     from pi2jax import iteration as it
     from pi2jax.pi2 import Elites
 
     n_seeds = settings["seeds"]
     batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
-    if ck is None:
-        if batched:
-            return it.init_seeds(task, n_seeds), it.seed_keys(settings["seed"], n_seeds)
-        return it.init(task), jax.random.PRNGKey(settings["seed"])
-    fresh = it.init_seeds(task, n_seeds) if batched else it.init(task)
+    if batched:
+        fresh, key = it.init_seeds(task, n_seeds), it.seed_keys(settings["seed"], n_seeds)
+    else:
+        fresh, key = it.init(task), jax.random.PRNGKey(settings["seed"])
+    if not resuming:
+        return fresh, key, None
+    n, d = task.spec.dmp.n_steps, task.spec.dmp.n_dofs
+    nq = getattr(task.model, "nq", None)
+    shapes = {"q": (n, d), "q_d": (n, d), "kp": (n, d), "sites": (n, None, 3), "qpos": (n, nq)}
+    ck = checkpoint.load(out, expect=checkpoint.expected_members(fresh, key), snapshot_shapes=shapes)
     saved = jax.tree.map(jnp.asarray, ck["state"])
     state = it.LearnerState(saved["theta"], saved["update"], Elites(**saved["elites"]))
-    if jax.tree.structure(state) != jax.tree.structure(fresh) or any(
-            a.shape != b.shape for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(fresh))):
-        raise ValueError(f"the checkpoint in {out} does not fit task {task.info.name} "
-                         "as configured")
-    return state, jnp.asarray(ck["key"])
+    return state, jnp.asarray(ck["key"]), ck
 
 
 def _split(key, batched):
@@ -169,23 +339,98 @@ def _figures(rec, task, snapshots):
     plots.write_run_figures(rec.out, rec.dirs, task, rec.rows, snapshots, rec.seeds)
 
 
-def main(argv=None) -> int:
+def _write_failed(err: OSError, out: Path) -> int:
+    """One line for a write that failed: exit 2 for a directory that cannot be written (found
+    before compiling), 1 for a full disk or another failure while running."""
+    from pi2jax import checkpoint
+
+    what = err.filename or out
+    reason = err.strerror or type(err).__name__
+    if err.errno in rundir.READ_ONLY:
+        _error(f"cannot write to {what}: {reason}")
+        return 2
+    then = f"; continue with --resume {out} when it can be" if (out / checkpoint.FILE).is_file() else ""
+    print(f"{PROG}: error: cannot write {what}: {reason}; the run's files were left whole{then}",
+          file=sys.stderr)
+    return 1
+
+
+def main(argv=None, *, exit_at_once: bool = False) -> int:
+    """The CLI (``argv``: its arguments, default ``sys.argv[1:]``); returns the exit code.
+    exit_at_once: a signal during start-up ends the process there (``os._exit(130)``), as the
+    command does; by default :func:`main` returns 130, for callers in a process of their own."""
+    with _Signals(exit_at_once) as signals:
+        try:
+            return _main(argv, signals)
+        except _Interrupted as stop:
+            print(signals.start_up_message(stop.signum), file=sys.stderr)
+            return 130
+
+
+def _main(argv, signals: _Signals) -> int:
+    from pi2jax import checkpoint
+
     args = parser().parse_args(argv)
     try:
         cli.setup_cpu()
-        settings, ck, out = _resolve(args)
+        if args.resume is None:
+            settings, out = _new_run(args)
+        else:
+            out = args.resume
+            if args.out is not None and args.out != args.resume:
+                raise ValueError("give --resume DIR or --out DIR, not two different directories")
+            if not (out / checkpoint.FILE).is_file():
+                raise ValueError(f"{out} holds no checkpoint ({checkpoint.FILE})")
     except ValueError as err:
         return _error(str(err))
+    lock = [rundir.Lock(out, create=args.resume is None)]
+    try:
+        with signals.held():
+            lock[0].acquire()
+        return _locked(args, signals, out, lock, settings if args.resume is None else None)
+    except rundir.Busy as err:
+        return _error(str(err))
+    except ValueError as err:
+        return _error(str(err))
+    except OSError as err:
+        return _write_failed(err, out)
+    finally:
+        lock[0].release()
 
-    export_dir = os.path.join(_runtime.enable_compilation_cache(), "exported")
-    import jax
 
-    from pi2jax import iteration as it
+def _locked(args, signals: _Signals, out: Path, lock: list, settings) -> int:
+    """The run, its directory locked (``lock[0]``, replaced when --overwrite moves a run aside)."""
+    from pi2jax import _runtime, checkpoint
+
+    if settings is None:  # --resume: the checkpoint read under the lock
+        meta = checkpoint.read_meta(out)
+        settings = _resume(args, meta, out)
+        signals.then = f"; continue with --resume {out}"
+    elif _holds_run(out):  # a run appeared after the first look, or --overwrite
+        if not args.overwrite:
+            raise ValueError(f"{out} already holds a run; pass --resume {out}, --overwrite or another --out")
+        with signals.held():
+            aside = rundir.move_aside(out)
+            moved = lock[0]
+            lock[0] = rundir.Lock(out, create=True).acquire()
+            moved.release()
+        print(f"{PROG}: moved the run in {out} aside to {aside}", file=sys.stderr)
+    with signals.held():
+        for d in (out, *sorted(p for p in out.glob("seed_*") if p.is_dir())):
+            rundir.remove_temporaries(d)
+            rundir.check_writable(d)
+
+    try:
+        export_dir = os.path.join(_runtime.enable_compilation_cache(), "exported")
+    except OSError as err:
+        return _error(f"cannot use the compilation cache {err.filename or ''}: {err.strerror}")
+
+    from pi2jax.recorder import Recorder
     from pi2jax.sharding import rollout_mesh
 
     try:
         task = _build_task(settings)
-    except (ValueError, FileNotFoundError) as err:
+    except FileNotFoundError as err:
         return _error(str(err))
     spec, info = task.spec, task.info
     settings |= {"n_rollouts": spec.n_rollouts, "n_elite": spec.n_elite}
@@ -193,25 +438,47 @@ def main(argv=None) -> int:
     updates, n_seeds = settings["updates"], settings["seeds"]
     batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
     seeds = [settings["seed"] + s for s in range(n_seeds)]
+    # One learner: its roll-outs split over the devices; S learners: the learners split over them.
+    mesh = rollout_mesh(n_seeds if batched else spec.n_rollouts + 1) if settings["engine"] == "mjx" else None
+    runtime = _runtime_info(mesh, settings["engine"])
+    if args.resume is not None:
+        _check_runtime(meta.get("runtime"), runtime, out, "learners" if batched else "roll-outs")
+
+    t_start = time.perf_counter()
+    state, key, ck = _initial_state(task, settings, out, args.resume is not None)
     rec = Recorder(out, seeds, n_rollouts=spec.n_rollouts, updates=updates,
                    snapshot_at=info.snapshots, resume=ck)
     try:
-        rec.make_dirs()
-    except OSError as err:
-        return _error(f"cannot create --out {out}: {err.strerror}")
+        with signals.held():
+            rec.make_dirs()
+            rec.open_histories()
+        return _train(args, signals, out, task, settings, config, runtime, mesh, state, key, rec,
+                      export_dir, t_start)
+    finally:
+        rec.close_histories()
 
-    t_start = time.perf_counter()
-    try:
-        state, key = _initial_state(task, settings, ck, out)
-    except ValueError as err:
-        return _error(str(err))
+
+def _train(args, signals, out, task, settings, config, runtime, mesh, state, key, rec, export_dir,
+           t_start) -> int:
+    """Compile, make the updates, write the final files; the exit code."""
+    import jax
+    import numpy as np
+
+    from pi2jax import iteration as it
+
+    spec, info = task.spec, task.info
+    updates, n_seeds = settings["updates"], settings["seeds"]
+    batched = n_seeds > 1
+    seeds = rec.seeds
     start = rec.start
-    # One learner: its roll-outs split over the devices; S learners: the learners split over them.
-    mesh = rollout_mesh(n_seeds if batched else spec.n_rollouts + 1) if settings["engine"] == "mjx" else None
     step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None, export_dir=export_dir)
+    signals.defer()  # from here on a signal stops the run after the current update
+    if signals.received:  # one that arrived during compilation and was swallowed there
+        print(signals.start_up_message(signals.received[0]), file=sys.stderr)
+        return 130
     compile_s = time.perf_counter() - t_start
     devices = f"{mesh.size} devices" if mesh is not None else "1 device" if settings["engine"] == "mjx" else "MuJoCo C engine"
-    resumed = "" if ck is None else f", resumed at update {start}"
+    resumed = "" if args.resume is None else f", resumed at update {start}"
     learners = f", {n_seeds} seeds ({seeds[0]}-{seeds[-1]})" if batched else ""
     print(f"{info.name}: K = {spec.n_rollouts} new + {spec.n_elite} elite roll-outs, N = {spec.dmp.n_steps} steps, "
           f"{updates} updates{learners}, {settings['engine']} ({devices}){resumed}; compiled in {compile_s:.1f} s"
@@ -219,49 +486,42 @@ def main(argv=None) -> int:
 
     def save_checkpoint(next_call):
         rec.save_checkpoint(config=config, state=jax.device_get(state), key=key,
-                            next_call=next_call)
+                            next_call=next_call, runtime=runtime)
 
-    stop = []
-    previous = {s: signal.signal(s, lambda signum, frame: stop.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
     # Call u reports the noiseless roll-out of the policy it starts from (theta after u updates) and
     # makes update u + 1; the last call's update is discarded. A checkpoint before call u holds theta_u.
     t0 = time.perf_counter()
-    try:
-        for u in range(start, updates + 1):
-            if (u % args.checkpoint_every == 0 or u == updates) and not (ck is not None and u == start):
-                save_checkpoint(u)
-            key, sub = _split(key, batched)
-            new_state, metrics = step(state, sub)
-            stopping = bool(stop)  # read once: a signal arriving below must not find a stale evaluation
-            m = jax.device_get(metrics._replace(evaluation=None))
-            skipped = rec.record(u, m, time.perf_counter() - t0)
-            if rec.wants_evaluation(u) or stopping:
-                rec.evaluated(u, jax.device_get(metrics.evaluation))
-            if batched:
-                _progress(u, updates, float(np.nanmedian(m.cost)), {}, label=f"median cost of {n_seeds} seeds")
-            else:
-                _progress(u, updates, m.cost, m.components)
-            if u < updates:
-                state = new_state
-                for s in skipped:
-                    who = f" (seed {seeds[s]})" if batched else ""
-                    print(f"\nupdate {u + 1}{who}: every roll-out failed (NaN or inf cost); parameters left unchanged", file=sys.stderr)
-                if stopping:
-                    save_checkpoint(u + 1)
-                    rec.write_histories()
-                    if not args.no_plots:
-                        _figures(rec, task, rec.snapshots_so_far())
-                    name = signal.Signals(stop[0]).name
-                    print(f"\n{name}: stopped after update {u + 1} of {updates}; wrote the checkpoint, history and figures "
-                          f"to {out}; continue with --resume {out}", file=sys.stderr)
-                    return 130
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    for u in range(start, updates + 1):
+        if (u % args.checkpoint_every == 0 or u == updates) and not (args.resume is not None and u == start):
+            save_checkpoint(u)
+        key, sub = _split(key, batched)
+        new_state, metrics = step(state, sub)
+        stopping = bool(signals.received)  # read once: a signal arriving below must not find a stale evaluation
+        m = jax.device_get(metrics._replace(evaluation=None))
+        skipped = rec.record(u, m, time.perf_counter() - t0)
+        if rec.wants_evaluation(u) or stopping:
+            rec.evaluated(u, jax.device_get(metrics.evaluation))
+        if batched:
+            _progress(u, updates, float(np.nanmedian(m.cost)), {}, label=f"median cost of {n_seeds} seeds")
+        else:
+            _progress(u, updates, m.cost, m.components)
+        if u < updates:
+            state = new_state
+            for s in skipped:
+                who = f" (seed {seeds[s]})" if batched else ""
+                print(f"\nupdate {u + 1}{who}: every roll-out failed (NaN or inf cost); parameters left unchanged", file=sys.stderr)
+            if stopping:
+                save_checkpoint(u + 1)
+                if not args.no_plots:
+                    _figures(rec, task, rec.snapshots_so_far())
+                print(f"\n{signals.name}: stopped after update {u + 1} of {updates}; wrote the checkpoint, history and figures "
+                      f"to {out}; continue with --resume {out}", file=sys.stderr)
+                return 130
     train_s = time.perf_counter() - t0
     if sys.stderr.isatty():
         sys.stderr.write("\n")
 
+    # The final writes, under the same handling: a signal now waits for them to be finished.
     summary = rec.finish(task, jax.device_get(state.theta), compile_s=compile_s, updates_s=train_s,
                          task_ref=settings["task"])
     if not args.no_plots:
@@ -274,8 +534,12 @@ def main(argv=None) -> int:
     what = f"median over {n_seeds} seeds, " if batched else ""
     print(f"cost {first:.4g} -> {last:.4g} after {updates} updates ({what}compile {compile_s:.1f} s, updates {train_s:.1f} s, "
           f"total {total_s:.1f} s); wrote {out}", file=sys.stderr)
+    if signals.received:
+        print(f"{signals.name} during the last update or the final writes: finished them; the run in {out} "
+              "is complete", file=sys.stderr)
+        return 130
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(exit_at_once=True))

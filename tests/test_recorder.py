@@ -179,18 +179,22 @@ def test_checkpoint_content_round_trips_and_resumes(tmp_path, n_seeds):
     s = None if n_seeds == 1 else n_seeds
     seeds = list(range(n_seeds))
     rec = rc.Recorder(tmp_path, seeds, n_rollouts=2, updates=6, snapshot_at=(0, 3))
+    rec.make_dirs()
     run(rec, range(5), s=s, failures=(4,))
     fields = rec.checkpoint_fields(5)
-    assert fields["next_call"] == 5
+    assert fields["next_call"] == 5 and "rows" not in fields  # the rows live in history.csv
     if s is None:  # one learner: its own, as checkpoint.save takes them
-        assert fields["rows"] == rec.rows[0] and fields["n_failed"] == 1 and fields["skipped"] == 1
+        assert fields["n_failed"] == 1 and fields["skipped"] == 1
         assert sorted(fields["snapshots"]) == [0, 3]
     else:
-        assert fields["rows"] == rec.rows and fields["n_failed"] == [1, 1]
+        assert fields["n_failed"] == [1, 1]
     rec.save_checkpoint(config={"task": "x", "seeds": n_seeds}, state=state(s),
-                        key=np.array([1, 2], np.uint32), next_call=5)
+                        key=np.array([1, 2], np.uint32), next_call=5, runtime={"devices": 2})
     ck = checkpoint.load(tmp_path)
     assert ck["config"] == {"task": "x", "seeds": n_seeds} and list(ck["key"]) == [1, 2]
+    assert "rows" not in ck and ck["runtime"] == {"devices": 2}
+    for d in rec.dirs:  # save_checkpoint wrote the history the checkpoint needs
+        assert len(rc.read_history(d / "history.csv", 5, 2)[0]) == 5
     again = rc.Recorder(tmp_path, seeds, n_rollouts=2, updates=8, snapshot_at=(0, 3), resume=ck)
     assert again.start == 5 and again.rows == rec.rows
     assert again.n_failed == rec.n_failed == [1] * n_seeds and again.skipped == [1] * n_seeds

@@ -60,7 +60,7 @@ def test_a_signal_stops_after_the_update_and_the_run_resumes(tmp_path, sig):
     assert f"{signal.Signals(sig).name}: stopped after update" in err and "--resume" in err
     ck = checkpoint.load(out)
     done = ck["next_call"]
-    assert 0 < done < 150 and len(ck["rows"]) == done
+    assert 0 < done < 150 and "rows" not in ck  # the history is history.csv's alone
     assert len(history(out)) == done and (out / "learning_curve.png").exists()
     assert np.all(np.isfinite(ck["state"]["theta"]["traj"]))
     if sig == signal.SIGINT:  # resuming finishes the run exactly as an uninterrupted one
@@ -83,9 +83,10 @@ def test_checkpoints_are_written_atomically_and_round_trip(tmp_path):
     (tmp_path / "checkpoint.npz.tmp").write_bytes(b"half a file from a killed process")
     checkpoint.save(tmp_path, config={"task": "x"}, state=state, key=np.array([1, 2], np.uint32), next_call=5,
                     n_failed=1, rows=[{"update": 0, "cost": 1.5}], snapshots=snaps)
-    assert not (tmp_path / "checkpoint.npz.tmp").exists()
+    # its own temporary file (a unique name) renamed; the other process's left alone
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.npz", "checkpoint.npz.tmp"]
     ck = checkpoint.load(tmp_path)
-    assert ck["next_call"] == 5 and ck["n_failed"] == 1 and ck["rows"] == [{"update": 0, "cost": 1.5}]
+    assert ck["next_call"] == 5 and ck["n_failed"] == 1 and "rows" not in ck  # rows: history.csv's
     assert ck["config"] == {"task": "x"} and list(ck["key"]) == [1, 2]
     np.testing.assert_array_equal(ck["state"]["theta"]["traj"], state.theta["traj"])
     assert ck["state"]["elites"]["valid"].dtype == bool

@@ -39,7 +39,7 @@ def test_a_user_task_trains_resumes_and_replays(tmp_path, capsys):
     out = tmp_path / "dwell"
     code, err = run_cli(["--task", DWELL, "--updates", "2", "--out", str(out), "--checkpoint-every", "1"], capsys)
     assert code == 0, err
-    code, err = run_cli(["--resume", str(out), "--updates", "4"], capsys)
+    code, err = run_cli(["--resume", str(out), "--task", DWELL, "--updates", "4"], capsys)
     assert code == 0 and "resumed at update 2" in err, err
     rows = history(out / "history.csv")
     assert [int(r["update"]) for r in rows] == [0, 1, 2, 3, 4]
@@ -81,7 +81,7 @@ def test_seeds_resume_exactly(tmp_path, capsys):
     common = ["--task", DWELL, "--seeds", "2", "--no-plots"]
     assert run_cli([*common, "--updates", "3", "--out", str(straight)], capsys)[0] == 0
     assert run_cli([*common, "--updates", "1", "--out", str(split)], capsys)[0] == 0
-    code, err = run_cli(["--resume", str(split), "--updates", "3", "--no-plots"], capsys)
+    code, err = run_cli(["--resume", str(split), "--task", DWELL, "--updates", "3", "--no-plots"], capsys)
     assert code == 0 and "resumed at update 1" in err, err
     for s in (0, 1):
         strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
