@@ -123,7 +123,8 @@ def _meta(archive: _Archive) -> dict:
         raise ValueError(f"{path} lacks its meta member")
     shape, dtype = archive.members["meta"]
     if shape != () or dtype.kind != "U" or archive.bytes_of("meta") > MAX_META_BYTES:
-        raise ValueError(f"{path}: member meta is not a JSON string of at most {MAX_META_BYTES >> 20} MiB")
+        raise ValueError(f"{path}: member meta is not a JSON string of at most "
+                         f"{MAX_META_BYTES >> 20} MiB")
     try:
         meta = json.loads(str(archive.read("meta")))
     except Exception as err:
@@ -161,7 +162,8 @@ def _check_meta(meta: dict, path) -> None:
         if field not in meta:
             raise ValueError(f"{path} lacks the field {field!r}")
         if not ok(meta[field]):
-            raise ValueError(f"{path}: field {field!r} is not what a checkpoint holds: {str(meta[field])[:60]!r}")
+            raise ValueError(f"{path}: field {field!r} is not what a checkpoint holds: "
+                             f"{str(meta[field])[:60]!r}")
     if not _ints(meta.get("skipped", 0)):
         raise ValueError(f"{path}: field 'skipped' is not what a checkpoint holds")
     if "rows" in meta and not (isinstance(meta["rows"], list)):
@@ -242,24 +244,30 @@ def _load(archive: _Archive, expect, snapshot_shapes) -> dict:
     for name in names - {"meta"}:
         shape, dtype = members[name]
         if dtype.kind not in kinds.get(name, "f"):
-            raise ValueError(f"{path}: member {name} has dtype {dtype}, which a checkpoint does not hold")
+            raise ValueError(f"{path}: member {name} has dtype {dtype}, which a checkpoint does "
+                             "not hold")
         if expect is not None and name in expect and (shape, dtype) != tuple(expect[name]):
             want = expect[name]
             raise ValueError(f"{path}: member {name} is {dtype}{list(shape)}, this task's run needs "
-                             f"{np.dtype(want[1])}{list(want[0])}; the checkpoint does not fit the task as configured")
+                             f"{np.dtype(want[1])}{list(want[0])}; the checkpoint does not fit the "
+                             "task as configured")
         if name.startswith("snap") and snapshot_shapes is not None:
-            field = next(f for f in sorted(SNAPSHOT_FIELDS, key=len, reverse=True) if name.endswith("_" + f))
+            by_length = sorted(SNAPSHOT_FIELDS, key=len, reverse=True)  # "q_d" before "q"
+            field = next(f for f in by_length if name.endswith("_" + f))
             want = snapshot_shapes.get(field)
             if want is not None and (len(want) != len(shape) or any(
                     w is not None and w != n for w, n in zip(want, shape))):
-                raise ValueError(f"{path}: snapshot member {name} has shape {list(shape)}, not {list(want)}")
+                raise ValueError(f"{path}: snapshot member {name} has shape {list(shape)}, "
+                                 f"not {list(want)}")
         limit = MAX_MEMBER_BYTES if expect is None or name not in expect else archive.bytes_of(name)
         if archive.bytes_of(name) > limit:
-            raise ValueError(f"{path}: member {name} is larger ({archive.bytes_of(name)} bytes) than a checkpoint's")
+            raise ValueError(f"{path}: member {name} is larger ({archive.bytes_of(name)} bytes) "
+                             "than a checkpoint's")
     if expect is not None:
         unknown = sorted(k for k in expect if k not in members)
         if unknown:
-            raise ValueError(f"{path} lacks member {unknown[0]}; the checkpoint does not fit the task as configured")
+            raise ValueError(f"{path} lacks member {unknown[0]}; the checkpoint does not fit the "
+                             "task as configured")
     data = {k: archive.read(k) for k in sorted(names - {"meta"})}
     for g in groups:
         if not np.all(np.isfinite(data[f"theta_{g}"])):
@@ -268,9 +276,11 @@ def _load(archive: _Archive, expect, snapshot_shapes) -> dict:
     for name in (*(f"elite_samples_{g}" for g in groups), "elite_state_costs", "elite_terminal_costs"):
         x = data[name]
         if x.shape[:valid.ndim] != valid.shape:
-            raise ValueError(f"{path}: member {name} has shape {list(x.shape)}, which does not fit elite_valid {list(valid.shape)}")
+            raise ValueError(f"{path}: member {name} has shape {list(x.shape)}, which does not "
+                             f"fit elite_valid {list(valid.shape)}")
         if not np.all(np.isfinite(x[valid])):
-            raise ValueError(f"{path} holds non-finite values in {name} of a valid elite; it cannot be resumed")
+            raise ValueError(f"{path} holds non-finite values in {name} of a valid elite; it "
+                             "cannot be resumed")
     elites = {"samples": {g: data[f"elite_samples_{g}"] for g in groups}}
     elites |= {name: data[f"elite_{name}"] for name in _ELITES}
     state = {"theta": {g: data[f"theta_{g}"] for g in groups}, "update": data["update"], "elites": elites}

@@ -207,7 +207,7 @@ def check_writable(directory) -> None:
 def move_aside(directory) -> Path:
     """Rename ``directory`` to a new sibling ``<name>.old-<YYYYmmdd-HHMMSS>[-N]``, in one step.
     Returns the new path; OSError when it cannot be renamed."""
-    directory = Path(directory)
+    directory = Path(os.path.abspath(directory))  # "." has no name to put beside it
     stamp = time.strftime("%Y%m%d-%H%M%S")
     for n in range(1, 1000):
         target = directory.with_name(f"{directory.name}.old-{stamp}" + (f"-{n}" if n > 1 else ""))

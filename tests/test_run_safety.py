@@ -567,12 +567,16 @@ def test_runs_resumes_and_signals_at_random_moments_lose_nothing(runs, tmp_path)
     dirs = [tmp_path / "a", tmp_path / "b"]
     args = ["--updates", "6", "--checkpoint-every", "2", "--no-plots"]
     finished = {d: False for d in dirs}
+
+    def start(d):  # a resume where there is a checkpoint, else a new run
+        return ["--resume", d, "--task", DWELL] if (d / checkpoint.FILE).exists() else [*COMMON, "--out", d]
+
     outcomes = []
     t_end = time.time() + 40
     while time.time() < t_end:
         procs = []
         for d in (dirs[0], dirs[0], dirs[1]):
-            how = ["--resume", d, "--task", DWELL] if (d / checkpoint.FILE).exists() else [*COMMON, "--out", d]
+            how = start(d)
             proc = subprocess.Popen([sys.executable, "-m", "pi2jax.train", *map(str, how), *args],
                                     stderr=subprocess.PIPE, text=True, env=env())
             sig = rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGKILL, None])
@@ -595,8 +599,7 @@ def test_runs_resumes_and_signals_at_random_moments_lose_nothing(runs, tmp_path)
             finished[d] = p.returncode == 0 or (finished[d] and p.returncode == 2)
     for d in dirs:
         if not finished[d]:
-            how = ["--resume", d, "--task", DWELL] if (d / checkpoint.FILE).exists() else [*COMMON, "--out", d]
-            assert train.main([*map(str, how), *args]) == 0, outcomes
+            assert train.main([*map(str, start(d)), *args]) == 0, outcomes
         assert history(d) == history(runs / "six"), outcomes
         assert same_policy(d, runs / "six") and (d / "summary.json").is_file()
         assert checkpoint.load(d)["next_call"] == 6 and temporaries(d) == []
