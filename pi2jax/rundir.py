@@ -53,6 +53,7 @@ class Lock:
 
     def __init__(self, directory, create: bool = False):
         self.directory, self.create, self._fd = Path(directory), create, None
+        self._made = False  # whether acquire() made the directory
 
     @property
     def path(self) -> Path:
@@ -64,8 +65,9 @@ class Lock:
 
     def acquire(self) -> Lock:
         for _ in range(10):
-            if self.create:
+            if self.create and not self.directory.exists():
                 self.directory.mkdir(parents=True, exist_ok=True)
+                self._made = True
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
             except FileNotFoundError:
@@ -88,10 +90,20 @@ class Lock:
             os.close(fd)  # the directory was moved aside between open and flock: lock the new one
         raise Busy(f"{self.directory} keeps changing under another process; try again")
 
-    def release(self) -> None:
-        if self._fd is not None:
-            os.close(self._fd)  # closing the file releases the flock
-            self._fd = None
+    def release(self, tidy: bool = False) -> None:
+        """Release the lock. tidy: a run that wrote nothing leaves nothing: when the directory holds
+        only the lock file, the file goes, and the directory too if :meth:`acquire` made it."""
+        if self._fd is None:
+            return
+        alone = tidy and [p.name for p in self.directory.iterdir()] == [LOCK]
+        if alone:
+            with contextlib.suppress(OSError):
+                self.path.unlink()  # still held: a process that opened it now is refused
+        os.close(self._fd)  # closing the file releases the flock
+        self._fd = None
+        if alone and self._made:
+            with contextlib.suppress(OSError):
+                self.directory.rmdir()
 
     def __enter__(self) -> Lock:
         return self if self.held else self.acquire()

@@ -368,6 +368,7 @@ def main(argv=None, *, exit_at_once: bool = False) -> int:
 
 
 def _main(argv, signals: _Signals) -> int:
+    cli.check_environment(PROG)  # before anything imports jax, which refuses a bad one with a traceback
     from pi2jax import checkpoint
 
     args = parser().parse_args(argv)
@@ -384,18 +385,20 @@ def _main(argv, signals: _Signals) -> int:
     except ValueError as err:
         return _error(str(err))
     lock = [rundir.Lock(out, create=args.resume is None)]
+    code = 1
     try:
         with signals.held():
             lock[0].acquire()
-        return _locked(args, signals, out, lock, settings if args.resume is None else None)
+        code = _locked(args, signals, out, lock, settings if args.resume is None else None)
     except rundir.Busy as err:
-        return _error(str(err))
+        code = _error(str(err))
     except ValueError as err:
-        return _error(str(err))
+        code = _error(str(err))
     except OSError as err:
-        return _write_failed(err, out)
+        code = _write_failed(err, out)
     finally:
-        lock[0].release()
+        lock[0].release(tidy=args.resume is None and code != 0)  # a new run that failed: no trace
+    return code
 
 
 def _locked(args, signals: _Signals, out: Path, lock: list, settings) -> int:

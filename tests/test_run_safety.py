@@ -224,7 +224,7 @@ def test_a_signal_during_compilation_stops_with_one_line_and_130(tmp_path, capsy
     code, err = run([*COMMON, "--updates", "3", "--out", out], capsys)
     assert code == 130 and one_line(err), err
     assert "SIGINT during start-up: stopped before the first update" in err
-    assert [p.name for p in out.iterdir()] == [rundir.LOCK]  # nothing of the run written
+    assert not out.exists()  # nothing of the run written: not even its directory is left
 
 
 def test_sigint_while_importing_in_a_real_process(tmp_path):

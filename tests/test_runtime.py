@@ -105,7 +105,7 @@ def test_only_the_runtime_module_sets_xla_flags():
 
 
 # One line, exit 2, for an environment JAX cannot start in, from every command, before anything
-# imports jax (which raises a traceback of its own on import). pi2jax.train imports jax at its top.
+# imports jax (which raises a traceback of its own on import).
 POLICY = os.path.join(os.path.dirname(__file__), "..", "docs", "phantom_viapoint", "policy.npz")
 BAD_ENVIRONMENTS = [
     ("pi2jax.replay", ["--policy", POLICY], {"JAX_NUM_CPU_DEVICES": "abc"}),
@@ -113,9 +113,7 @@ BAD_ENVIRONMENTS = [
     ("benchmarks.throughput", ["--tasks", "phantom_viapoint", "--reps", "1"],
      {"JAX_NUM_CPU_DEVICES": "0"}),
     ("pi2jax.replay", ["--policy", POLICY], {"JAX_ENABLE_X64": "maybe"}),
-    pytest.param("pi2jax.train", ["--task", "phantom_viapoint"], {"JAX_NUM_CPU_DEVICES": "abc"},
-                 marks=pytest.mark.xfail(strict=True, reason="pi2jax.train imports jax (through "
-                                         "pi2jax.native_engine) at its top, before main() can check")),
+    ("pi2jax.train", ["--task", "phantom_viapoint"], {"JAX_NUM_CPU_DEVICES": "abc"}),
 ]
 ENVIRONMENT_IDS = ["replay", "robustness", "throughput", "replay-x64", "train"]
 
