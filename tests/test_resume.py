@@ -30,11 +30,12 @@ def same_policy(a, b):
 
 def test_resume_equals_the_uninterrupted_run(tmp_path, capsys):
     straight, split = tmp_path / "straight", tmp_path / "split"
-    common = ["--task", "phantom_viapoint", "--rollouts", "3", "--elites", "2", "--seed", "4", "--no-plots"]
+    task = "examples.planar_dwell:make_task"  # K = 6 new roll-outs and 2 elites, kept in the checkpoint
+    common = ["--task", task, "--seed", "4", "--no-plots"]
     assert train.main([*common, "--updates", "6", "--out", str(straight)]) == 0
     assert train.main([*common, "--updates", "3", "--out", str(split)]) == 0
     capsys.readouterr()
-    assert train.main(["--resume", str(split), "--updates", "6", "--no-plots"]) == 0
+    assert train.main(["--resume", str(split), "--task", task, "--updates", "6", "--no-plots"]) == 0
     assert "resumed at update 3" in capsys.readouterr().err
     assert history(split) == history(straight) and len(history(split)) == 7  # bit for bit, wall time aside
     assert same_policy(split, straight)
@@ -48,8 +49,8 @@ def test_resume_equals_the_uninterrupted_run(tmp_path, capsys):
 def test_a_signal_stops_after_the_update_and_the_run_resumes(tmp_path, sig):
     out = tmp_path / "run"
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    proc = subprocess.Popen([sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint", "--updates", "150",
-                             "--out", str(out), "--checkpoint-every", "50"], stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen([sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint", "--updates", "80",
+                             "--out", str(out), "--checkpoint-every", "20"], stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.time() + 300
     while not (out / checkpoint.FILE).exists() and time.time() < deadline:  # written before the first update
         time.sleep(0.2)
@@ -60,14 +61,13 @@ def test_a_signal_stops_after_the_update_and_the_run_resumes(tmp_path, sig):
     assert f"{signal.Signals(sig).name}: stopped after update" in err and "--resume" in err
     ck = checkpoint.load(out)
     done = ck["next_call"]
-    assert 0 < done < 150 and "rows" not in ck  # the history is history.csv's alone
+    assert 0 < done < 80 and "rows" not in ck  # the history is history.csv's alone
     assert len(history(out)) == done and (out / "learning_curve.png").exists()
     assert np.all(np.isfinite(ck["state"]["theta"]["traj"]))
     if sig == signal.SIGINT:  # resuming finishes the run exactly as an uninterrupted one
-        r = cli("--resume", str(out), "--no-plots")
-        assert r.returncode == 0, r.stderr
+        assert train.main(["--resume", str(out), "--no-plots"]) == 0  # here: compiled once for both
         straight = tmp_path / "straight"
-        assert cli("--task", "phantom_viapoint", "--updates", "150", "--out", str(straight), "--no-plots").returncode == 0
+        assert train.main(["--task", "phantom_viapoint", "--updates", "80", "--out", str(straight), "--no-plots"]) == 0
         assert history(out) == history(straight) and same_policy(out, straight)
 
 
