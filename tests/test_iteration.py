@@ -101,38 +101,6 @@ def test_failed_rollouts_are_counted_and_never_averaged_in():
         np.testing.assert_array_equal(np.asarray(s2.theta[g]), np.asarray(state.theta[g]))
 
 
-@pytest.mark.slow  # the same on a smaller task: tests/test_library_api.py
-def test_vmap_over_seeds_equals_loop(phantom_task):
-    keys = jax.random.split(jax.random.PRNGKey(3), 2)
-    state = it.init(phantom_task)
-    batched_state, batched_metrics = jax.jit(jax.vmap(it.iteration, in_axes=(None, None, 0)))(phantom_task, state, keys)
-    for i in range(2):
-        s, m = it.jit_iteration(phantom_task, state, keys[i])
-        np.testing.assert_allclose(np.asarray(batched_metrics.cost[i]), np.asarray(m.cost), rtol=2e-4)
-        for g in ("traj", "gain"):
-            # float32 physics batched differently: |theta| ~ 200, so atol 1e-2 is a 5e-5 relative error
-            np.testing.assert_allclose(np.asarray(batched_state.theta[g][i]), np.asarray(s.theta[g]), rtol=1e-4, atol=1e-2)
-        assert not np.allclose(np.asarray(batched_state.theta["traj"][0]), np.asarray(batched_state.theta["traj"][1]), atol=1e-1)
-
-
-@pytest.mark.slow  # the same through learning.learn on a smaller task: tests/test_library_api.py
-def test_scan_over_updates_equals_python_loop(phantom_task):
-    keys = jax.random.split(jax.random.PRNGKey(4), 3)
-    state0 = it.init(phantom_task)
-
-    @jax.jit
-    def train(task, state, keys):
-        return jax.lax.scan(lambda s, k: it.iteration(task, s, k), state, keys)
-
-    scanned, metrics = train(phantom_task, state0, keys)
-    state = state0
-    for i in range(3):
-        state, m = it.jit_iteration(phantom_task, state, keys[i])
-        np.testing.assert_allclose(np.asarray(metrics.cost[i]), np.asarray(m.cost), rtol=2e-4)
-    for g in ("traj", "gain"):
-        np.testing.assert_allclose(np.asarray(scanned.theta[g]), np.asarray(state.theta[g]), rtol=1e-4, atol=1e-3)
-
-
 def test_experiment1_meets_the_papers_claims(phantom_task):
     """Section 5.1.1 with the CLI's defaults (seed 0): the cost falls to a tenth in 20 updates, the
     via-points are passed within 2 cm, and the gains return to K_min after the last via-point."""

@@ -117,7 +117,7 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
     mesh = rollout_mesh(6)
     if mesh is not None:
         batch = shard_rollouts(batch, mesh)
-    plans, records, _, _ = jax.device_get(jax.jit(batch)(task, rows))
+    plans, records, step_costs, terminal_costs = jax.device_get(jax.jit(batch)(task, rows))
     if name == "cbi_door":
         monkeypatch.setattr(physics, "step", physics.mjx.step)
         plain = jax.device_get(jax.jit(batch)(task, rows)[1])
@@ -128,3 +128,28 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
         if name == "cbi_door":
             np.testing.assert_allclose(records.q[k], plain.q[k], atol=1e-4)
             assert np.max(np.abs(records.q[k] - c)) <= np.max(np.abs(plain.q[k] - c)) + 1e-4
+    _first_update_is_sane(task, rows, step_costs, terminal_costs)
+
+
+def _first_update_is_sane(task, rows, step_costs, terminal_costs):
+    """The task's first update from these roll-outs (K noisy, then the evaluation of theta0), made by
+    tell, the iteration's own core (equal to it: tests/test_library_api.py), without compiling the
+    physics again: the evaluation's cost is finite and the sum of the task's components, and the
+    update is finite, excludes no new roll-out and keeps the new policy's gains in bounds."""
+    from pi2jax import optimizer
+
+    k, info = task.spec.n_rollouts, task.info
+    assert set(step_costs) | set(terminal_costs) == set(info.components)
+    parts = [float(v[k].sum()) for v in step_costs.values()] + [float(v[k]) for v in terminal_costs.values()]
+    assert np.isfinite(sum(parts))
+    basis, activations = it.policy_basis(task)
+    opt = optimizer.pi2(basis, activations, n_rollouts=k, n_elite=task.spec.n_elite)
+    hp = task.hyper
+    params = optimizer.PI2Params(hp.sigma2, hp.gamma, hp.h, hp.control_weight)
+    q = sum(v[:k] for v in step_costs.values())
+    phi = sum(v[:k] for v in terminal_costs.values()) if terminal_costs else np.zeros(k, np.float32)
+    state, metrics = jax.jit(opt.tell)({g: v[:k] for g, v in rows.items()}, q, opt.init(task.theta0), params, phi)
+    assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree.leaves(state.mean))
+    assert int(metrics.n_excluded) == task.spec.n_elite  # only the empty elite slots of a first update
+    kp = np.asarray(jax.jit(it.plan)(task, state.mean).kp)  # the DMP and gains only: no physics
+    assert np.all(kp >= np.asarray(hp.k_min) - 1e-6) and np.all(kp <= np.asarray(hp.k_max) + 1e-6)

@@ -4,6 +4,10 @@ docs/ against what the code computes today."""
 from __future__ import annotations
 
 import json
+import os
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -72,10 +76,14 @@ def test_reproduction_md_has_a_table_for_every_task():
 @pytest.mark.slow  # full tier: a 100-update training
 def test_seed_0_of_the_phantom_matches_the_committed_docs(tmp_path):
     """docs/phantom_viapoint/summary.json is what `python -m pi2jax.train --task phantom_viapoint`
-    gives today: the documents cannot drift from the code unnoticed."""
-    from pi2jax import train
-
-    assert train.main(["--task", "phantom_viapoint", "--out", str(tmp_path), "--no-plots"]) == 0
+    gives today: the documents cannot drift from the code unnoticed. The command as a user runs it:
+    a process of its own, at XLA's default optimization level (the suite compiles at level 1, whose
+    float32 rounding, over 100 updates, moves the final cost by about 1.5 %)."""
+    flags = re.sub(r"--xla_backend_optimization_level=\d+", "", os.environ.get("XLA_FLAGS", "")).strip()
+    run = subprocess.run([sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint", "--out", str(tmp_path),
+                          "--no-plots"], env={**os.environ, "XLA_FLAGS": flags}, capture_output=True, text=True,
+                         timeout=900)
+    assert run.returncode == 0, run.stderr
     new = json.loads((tmp_path / "summary.json").read_text())
     old = json.loads((ROOT / "docs" / "phantom_viapoint" / "summary.json").read_text())
     assert set(new) == set(old)

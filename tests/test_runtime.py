@@ -238,8 +238,9 @@ def test_the_suites_optimization_level_gives_the_defaults_numbers():
     results = []
     for level in (1, 2):
         options = {**compiler_options(), "xla_backend_optimization_level": level}
-        state, metrics = lowered.compile(compiler_options=options)(*args)
-        state, metrics = lowered.compile(compiler_options=options)(state, args[2])  # elites too
+        compiled = lowered.compile(compiler_options=options)
+        state, metrics = compiled(*args)
+        state, metrics = compiled(task, state, args[2])  # with elites
         results.append(jax.device_get((state, metrics.rollout_costs)))
     (s1, c1), (s2, c2) = results
     np.testing.assert_allclose(c1, c2, rtol=1e-5)

@@ -8,17 +8,22 @@ from pi2jax import iteration as it
 from pi2jax.tasks import TASKS, make_task
 
 
-# The Phantom in the default tier; the other tasks in the full tier (--full). One compiled iteration
-# per task: its metrics carry the noiseless evaluation of theta0, which rides in the same batch.
-@pytest.mark.parametrize("name", [
-    name if name == "phantom_viapoint" else pytest.param(name, marks=pytest.mark.slow) for name in sorted(TASKS)
-])
-def test_task_builds_and_one_update_is_finite_and_keeps_the_gains_in_bounds(name):
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_task_builds_with_consistent_shapes(name):
     task = make_task(name)
-    spec, info = task.spec, task.info
-    assert spec.n_total >= 2
+    spec = task.spec
+    assert spec.n_total >= 2 and task.info.components
     assert task.theta0["traj"].shape == (spec.dmp.n_dofs, spec.dmp.n_basis)
     assert task.theta0["gain"].shape == (spec.dmp.n_dofs, spec.n_basis_gain)
+
+
+# One compiled iteration of the Phantom: its metrics carry the noiseless evaluation of theta0, which
+# rides in the same batch. The other tasks' first update and evaluation cost are checked from the
+# roll-outs of tests/test_physics.py's comparison with C (full tier), which compiles their physics
+# once.
+def test_one_update_is_finite_and_keeps_the_gains_in_bounds():
+    task = make_task("phantom_viapoint")
+    spec, info = task.spec, task.info
     state, metrics = jax.device_get(it.jit_iteration(task, it.init(task), jax.random.PRNGKey(0)))
     # the initial policy: a finite cost, the sum of its components, initial gains inside the bounds
     assert np.isfinite(metrics.cost)

@@ -47,7 +47,7 @@ def test_a_user_task_trains_resumes_and_replays(tmp_path, capsys):
     policy = np.load(out / "policy.npz")
     assert str(policy["task"]) == "planar_dwell" and str(policy["task_ref"]) == DWELL
     assert policy["kp"].shape == (250, 2) and len(str(policy["model_sha256"])) == 64
-    assert replay.main(["--policy", str(out / "policy.npz")]) == 0
+    assert replay.main(["--policy", str(out / "policy.npz"), "--task", DWELL]) == 0
     printed = capsys.readouterr().out
     assert "planar_dwell: replayed" in printed and "dwell_error_max_m" in printed
     diff = float(printed.split("replay differs by ")[1].split(" %")[0])
