@@ -5,10 +5,10 @@ import os
 
 import pi2jax
 
-# The suite compiles at XLA's backend optimization level 1 instead of its default, 2: on these tasks
-# the iteration compiles in 30-50 % less time and runs as fast; its numbers match the default's to
-# float32 rounding (tests/test_runtime.py). Child processes inherit it; an XLA_FLAGS that names the
-# level wins.
+# The suite compiles at XLA's backend optimization level 1 instead of its default, 2: the tasks'
+# iterations compile in markedly less time and run about as fast; one update's numbers match the
+# default's to float32 rounding (tests/test_runtime.py). Child processes inherit it; an XLA_FLAGS
+# that names the level wins.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=1".strip()
 pi2jax.configure_cpu(devices=2)  # before JAX starts; an XLA_FLAGS or JAX_NUM_CPU_DEVICES you set wins
