@@ -2,7 +2,7 @@
 :func:`enable_compilation_cache`. Importing pi2jax changes nothing: no environment variable, no
 ``jax.config``.
 
-Two settings matter for MJX on a CPU (docs/design.md):
+Two settings matter for MJX on a CPU (docs/architecture.md):
 
 - ``xla_cpu_use_fusion_emitters=False``: with XLA's default CPU emitters a vmapped 7-DOF kinematic
   chain did not finish compiling in 17 minutes on a 2-core CPU (LLVM register allocation of one huge
@@ -165,10 +165,10 @@ def _default_cache_dir() -> str:
 def _usable_dir(directory: str) -> None:
     """Make ``directory`` and write a file in it; OSError when that fails (a file in its way, a
     read-only directory or file system, no permission)."""
+    from pi2jax.rundir import check_writable
+
     os.makedirs(directory, exist_ok=True)
-    fd, probe = tempfile.mkstemp(dir=directory, prefix=".probe-")
-    os.close(fd)
-    os.unlink(probe)
+    check_writable(directory)
 
 
 def enable_compilation_cache(directory: str | os.PathLike | None = None) -> str:

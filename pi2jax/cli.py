@@ -74,12 +74,7 @@ def setup_cpu(prog: str | None = None) -> None:
     if prog is not None:
         check_environment(prog)
     if not backend_started():
-        try:
-            configure_cpu()
-        except ValueError as err:
-            if prog is None:
-                raise
-            raise SystemExit(error(prog, str(err))) from None
+        configure_cpu()  # its one ValueError, a bad JAX_NUM_CPU_DEVICES, check_environment has told
 
 
 def task_to_build(path, task_ref: str, task_name: str | None = None) -> str:

@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 
 LOCK = ".lock"
-DISK_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)  # a full disk, a file size limit, a quota
 READ_ONLY = (errno.EACCES, errno.EPERM, errno.EROFS)
 # the temporary names of atomic_path: ".<name>.<8 random characters>.tmp[<suffix>]"
 _TEMP = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp(\.[A-Za-z0-9]+)?$")

@@ -390,9 +390,7 @@ def _main(argv, signals: _Signals) -> int:
         with signals.held():
             lock[0].acquire()
         code = _locked(args, signals, out, lock, settings if args.resume is None else None)
-    except rundir.Busy as err:
-        code = _error(str(err))
-    except ValueError as err:
+    except ValueError as err:  # rundir.Busy among them
         code = _error(str(err))
     except OSError as err:
         code = _write_failed(err, out)
@@ -423,10 +421,8 @@ def _locked(args, signals: _Signals, out: Path, lock: list, settings) -> int:
             rundir.remove_temporaries(d)
             rundir.check_writable(d)
 
-    try:
-        export_dir = os.path.join(_runtime.enable_compilation_cache(), "exported")
-    except OSError as err:
-        return _error(f"cannot use the compilation cache {err.filename or ''}: {err.strerror}")
+    # an unusable cache directory is a warning there, and a temporary cache
+    export_dir = os.path.join(_runtime.enable_compilation_cache(), "exported")
 
     from pi2jax.recorder import Recorder
     from pi2jax.sharding import rollout_mesh

@@ -36,8 +36,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 FILES = ["README.md", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").glob("*.md"))]
 SHELL = ("bash", "sh", "console")
-# Files whose python blocks, or whose commands, take more than about 30 s on a 2-core CPU.
-SLOW_PYTHON = {"docs/library.md", "README.md"}
+# Files whose commands take more than about 30 s on a 2-core CPU. Every document's python blocks
+# compile roll-outs, so they all run in the full tier (tests/test_docs_library.py).
 SLOW_COMMANDS = {"README.md", "docs/cli.md"}
 MAX_UPDATES = 10  # a pi2jax.train command with more updates is parsed, not run
 FENCE = re.compile(r"^(\s*)```\s*([\w+-]*)\s*$")
@@ -307,9 +307,9 @@ def run_python_blocks(path):
 
 
 # The files whose blocks take long run in tests/test_docs_library.py (the full tier).
-@pytest.mark.parametrize("path", [p for p in PY_FILES if p not in SLOW_PYTHON])
-def test_python_blocks_run(path):
-    run_python_blocks(path)
+def test_the_python_blocks_are_found():
+    """The files whose python blocks tests/test_docs_library.py runs: never an empty set."""
+    assert {"README.md", "docs/library.md"} <= set(PY_FILES)
 
 
 def test_links_resolve():
@@ -325,9 +325,9 @@ def test_links_resolve():
 
 
 def test_the_project_speaks_of_itself_only():
-    """No issue numbers, "targets", "MISSED", design notes or paths from outside the repository, in
-    the documents or in any source, model or configuration file."""
-    banned = re.compile(r"(?i:\bissue #?\d+|\btargets\b)|\bMISSED\b|\bDESIGN\.md"
+    """The project names only itself: no tracker numbers, no words of a work list, no notes or paths
+    from outside the repository, in the documents or in any source, model or configuration file."""
+    banned = re.compile(r"(?i:\bissue #?\d+|\btargets\b|\bdesign\.md)|\bMISSED\b"
                         r"|/work/|/tmp/|/home/")
     sources = [p for folder in ("pi2jax", "benchmarks", "tests", "examples", "robots", ".ci")
                for p in sorted((ROOT / folder).rglob("*")) if p.is_file() and p.suffix in (".py", ".xml", ".md", "")]

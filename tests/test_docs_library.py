@@ -1,11 +1,11 @@
-"""The python blocks of the documents that take long (docs/library.md): full tier."""
+"""The python blocks of the documents (README.md, docs/library.md): full tier."""
 
 import pytest
-from test_docs import SLOW_PYTHON, run_python_blocks
+from test_docs import PY_FILES, run_python_blocks
 
 
 @pytest.mark.slow
 @pytest.mark.long
-@pytest.mark.parametrize("path", sorted(SLOW_PYTHON))
+@pytest.mark.parametrize("path", sorted(PY_FILES))
 def test_long_python_blocks_run(path):
     run_python_blocks(path)

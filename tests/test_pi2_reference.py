@@ -309,21 +309,10 @@ def test_reference_invalid_and_nonfinite_rules():
 # --------------------------------------------------------------------------
 
 @pytest.fixture
-def x64():
-    jax = pytest.importorskip("jax")
-    old = jax.config.read("jax_enable_x64")
-    jax.config.update("jax_enable_x64", True)
-    try:
-        yield jax
-    finally:
-        jax.config.update("jax_enable_x64", old)
-
-
-@pytest.fixture
 def pi2_update(x64):
-    if not (_ROOT / "pi2jax" / "pi2.py").exists():
-        pytest.skip("pi2jax/pi2.py does not exist yet")
-    from pi2jax.pi2 import pi2_update as fn  # errors inside pi2.py propagate
+    """pi2jax's Table 1 in float64 (conftest's x64 fixture), compared with the NumPy reference."""
+    from pi2jax.pi2 import pi2_update as fn
+
     return fn
 
 
