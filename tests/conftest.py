@@ -74,7 +74,8 @@ def dwell_task():
 
 
 # Where a test's time goes: with PI2JAX_TEST_COMPILE_LOG=FILE, each test process appends one JSON line
-# per test to FILE.<worker>: seconds spent tracing, lowering and compiling in it (this process only).
+# per test to FILE.<worker>: seconds spent tracing, lowering and compiling in it (this process only),
+# its wall time and the CPU time of this process and of the child processes it waited for.
 _COMPILE_LOG = os.environ.get("PI2JAX_TEST_COMPILE_LOG")
 _EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace_s",
            "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
@@ -84,7 +85,12 @@ _current = {}
 
 if _COMPILE_LOG:
     import json
+    import resource
     import time
+
+    def _cpu_s() -> float:
+        own, children = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+        return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
     def _listen(event, duration, **_):
         name = _EVENTS.get(event)
@@ -98,10 +104,11 @@ if _COMPILE_LOG:
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(item, nextitem):
         _current.clear()
-        _current["test"] = item.nodeid
-        start = time.perf_counter()
+        _current["test"], _current["start"] = item.nodeid, round(time.time(), 1)
+        start, cpu = time.perf_counter(), _cpu_s()
         yield
         _current["wall_s"] = round(time.perf_counter() - start, 2)
+        _current["cpu_s"] = round(_cpu_s() - cpu, 2)  # this process's and its finished children's
         worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
         with open(f"{_COMPILE_LOG}.{worker}", "a") as f:
             f.write(json.dumps({k: round(v, 2) if isinstance(v, float) else v for k, v in _current.items()}) + "\n")

@@ -51,8 +51,10 @@ def _same_files(a: Path, b: Path) -> None:
 @pytest.mark.parametrize("extra", [[], ["--task", "examples.planar_dwell:make_task", "--seeds", "2"]], ids=["rollouts", "seeds"])
 def test_two_processes_give_the_files_of_two_devices(tmp_path, extra):
     """The K + 1 roll-outs (or the 2 learners) split over 2 processes of 1 device each, against
-    one process of 2 devices: the same history (but its wall times) and policy, bit for bit."""
-    one = _run([*TRAIN, "--updates", "2", *extra, "--out", str(tmp_path / "one")], devices=2)
+    one process of 2 devices: the same history (but its wall times) and policy, bit for bit. With
+    the roll-outs split, the 2 processes then resume their run for one more update, and give the
+    files of one process's uninterrupted run of 3 updates."""
+    one = _run([*TRAIN, "--updates", "2" if extra else "3", *extra, "--out", str(tmp_path / "one")], devices=2)
     assert one.returncode == 0, one.stderr[-2000:]
     # docs/cluster.md's demo, as written but for its --out (and with --seeds 2 on the example)
     assert any(LAUNCH_DEMO == cmd for path, _, cmd in all_commands() if path == "docs/cluster.md")
@@ -61,17 +63,15 @@ def test_two_processes_give_the_files_of_two_devices(tmp_path, extra):
     two = _run([sys.executable, *demo[1:-2], *extra, "--out", str(tmp_path / "two")], devices=1)
     assert two.returncode == 0, two.stderr[-2000:]
     assert "(2 devices)" in two.stderr  # process 0's start-up line: the mesh spans both processes
-    dirs = ["seed_0", "seed_1"] if extra else ["."]
-    for d in dirs:
-        _same_files(tmp_path / "one" / d, tmp_path / "two" / d)
     assert not list((tmp_path / "two").glob("**/.*.tmp"))
     if extra:
+        for d in ("seed_0", "seed_1"):
+            _same_files(tmp_path / "one" / d, tmp_path / "two" / d)
         return
     rows = len(_history(tmp_path / "two" / "history.csv"))
+    assert _history(tmp_path / "two" / "history.csv") == _history(tmp_path / "one" / "history.csv")[:rows]
     # --resume over 2 processes (each reads the checkpoint, process 0 writes) continues the run as
-    # one process of 2 devices continues its own
-    one = _run([*TRAIN[:3], "--resume", str(tmp_path / "one"), "--updates", "3", "--no-plots"], devices=2)
-    assert one.returncode == 0, one.stderr[-2000:]
+    # if it had not stopped
     two = _run([sys.executable, "-m", "pi2jax.launch", "--processes", "2", "--",
                 "--resume", str(tmp_path / "two"), "--updates", "3", "--no-plots"], devices=1)
     assert two.returncode == 0, two.stderr[-2000:]

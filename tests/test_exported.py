@@ -32,14 +32,18 @@ def test_a_loaded_iteration_equals_the_traced_one_and_a_bad_cache_is_rebuilt(tmp
         got = _three_updates(step, task)
         for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
             np.testing.assert_array_equal(a, b)
-    # a corrupt file is traced again and rewritten; an unwritable directory only costs the tracing
+    # a corrupt file is traced again and rewritten; an unwritable directory is not written (the
+    # iteration is then traced every time, as above)
     (path,) = tmp_path.glob("*.exported")
+    stored = exported.load(tmp_path, path.stem)
     path.write_bytes(b"not a serialised function")
+    assert exported.load(tmp_path, path.stem) is None
     assert not it.CompiledIteration(task, mesh, export_dir=tmp_path).from_export
     assert exported.load(tmp_path, path.stem) is not None
     blocked = tmp_path / "file"
     blocked.write_text("")
-    assert not it.CompiledIteration(task, mesh, export_dir=blocked / "sub").from_export
+    assert exported.store(blocked / "sub", path.stem, stored) is False
+    assert exported.load(blocked / "sub", path.stem) is None and blocked.read_text() == ""
 
 
 def test_the_fingerprint_follows_what_shapes_the_function(tmp_path):

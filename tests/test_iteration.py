@@ -133,24 +133,6 @@ def test_per_step_noise_runs_and_learns():
     assert costs[-1] < initial and np.all(np.isfinite(costs))
 
 
-@pytest.mark.slow  # full tier: vmap over seeds is in test_library_api.py
-def test_vmap_over_hyperparameters_is_one_compiled_call(phantom_task):
-    """A sweep of exploration noise levels: vmap over Hyper, no recompilation for new values."""
-    hp = phantom_task.hyper
-    levels = jnp.array([50.0, 400.0], jnp.float32)
-    sweep = jax.vmap(lambda s2: hp._replace(sigma2={**hp.sigma2, "traj": s2}))(levels)
-    f = jax.jit(jax.vmap(lambda h, key: it.iteration(phantom_task.replace(hyper=h), it.init(phantom_task), key), in_axes=(0, None)))
-    key = jax.random.PRNGKey(5)
-    _, m = f(sweep, key)
-    size = f._cache_size()
-    f(jax.vmap(lambda s2: hp._replace(sigma2={**hp.sigma2, "traj": s2}))(levels * 2.0), key)
-    assert f._cache_size() == size
-    for i, s2 in enumerate(levels):
-        single = phantom_task.replace(hyper=hp._replace(sigma2={**hp.sigma2, "traj": s2}))
-        _, ms = it.jit_iteration(single, it.init(single), key)
-        np.testing.assert_allclose(np.asarray(m.cost[i]), np.asarray(ms.cost), rtol=2e-4)
-
-
 @pytest.mark.slow  # full tier: an option
 def test_bounded_gain_weights_stay_in_bounds():
     base = in_c(make_task("phantom_viapoint"))
@@ -174,12 +156,14 @@ def test_switch_is_flipped_within_a_few_updates():
     assert np.all(kp >= np.asarray(task.hyper.k_min) - 1e-6)
 
 
-@pytest.mark.slow  # full tier: a batch of evaluations of its own
+@pytest.mark.slow  # full tier: K + 1 evaluations
 def test_rollout_samples_are_what_the_iteration_simulates(phantom_task):
     state, key = it.init(phantom_task), jax.random.PRNGKey(5)
     rows = it.rollout_samples(phantom_task, state, key)
     assert rows["traj"].shape == (phantom_task.spec.n_rollouts + 1, 3, 10)
     _, m = it.jit_iteration(phantom_task, state, key)
-    costs = np.asarray(jax.jit(jax.vmap(it.evaluate, in_axes=(None, 0)))(phantom_task, rows).cost)
+    # one row at a time, with the evaluation the other tests compile: no program of its own
+    costs = np.array([float(it.jit_evaluate(phantom_task, {g: v[k] for g, v in rows.items()}).cost)
+                      for k in range(phantom_task.spec.n_rollouts + 1)])
     np.testing.assert_allclose(costs[:-1], np.asarray(m.rollout_costs), rtol=1e-4)  # R = 0: S(t_0) is the total cost
     np.testing.assert_allclose(costs[-1], float(m.cost), rtol=1e-5)

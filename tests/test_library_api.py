@@ -166,6 +166,31 @@ def test_vmap_over_seeds_is_one_function_equal_to_single_runs(dwell):
     assert len({float(c) for c in histories.cost[:, -1]}) == 2
 
 
+@pytest.mark.slow  # full tier: docs/library.md runs the same sweep
+def test_vmap_over_hyperparameters_is_one_compiled_call(dwell):
+    """docs/library.md's sweep of exploration noise levels, as written (the same program, compiled
+    once for both): one call for three levels, no recompilation for new values, and each level's
+    final cost that of a single run with it."""
+    task = dwell
+
+    def final_cost(sigma2_traj, key):
+        t = task.replace(hyper=task.hyper._replace(sigma2={**task.hyper.sigma2, "traj": sigma2_traj}))
+        s, _, _ = learning.learn(t, it.init(t), key, 3)
+        return it.evaluate(t, s.theta).cost
+
+    sweep = jax.jit(jax.vmap(final_cost, in_axes=(0, None)))
+    key, levels = jax.random.PRNGKey(0), jnp.array([100.0, 400.0, 1600.0])
+    costs = np.asarray(sweep(levels, key))
+    size = sweep._cache_size()
+    sweep(levels * 2.0, key)
+    assert sweep._cache_size() == size
+    assert len(set(costs.tolist())) == 3
+    for level, cost in zip(levels, costs):
+        t = task.replace(hyper=task.hyper._replace(sigma2={**task.hyper.sigma2, "traj": level}))
+        s, _, _ = learning.jit_learn(t, it.init(t), key, 3)
+        np.testing.assert_allclose(cost, float(it.jit_evaluate(t, s.theta).cost), rtol=2e-4)
+
+
 @pytest.mark.slow  # full tier: docs/library.md computes the same gradient
 def test_gradient_of_a_rollout_cost_is_finite_and_points_downhill(dwell):
     """MJX roll-outs are differentiable: d cost / d theta, as docs/library.md computes it (the same

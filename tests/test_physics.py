@@ -65,12 +65,14 @@ def test_a_batch_with_one_rollout_at_a_limit_equals_one_at_a_time(phantom_task):
     each roll-out still equals its own unbatched step, limited or not."""
     datas = [phantom_task.data, _at_limit(phantom_task, 1, 0.01), phantom_task.data]
     batch = jax.tree.map(lambda *x: jnp.stack(x), *datas)
-    stepped = jax.jit(jax.vmap(physics.step, in_axes=(None, 0)))(phantom_task.model, batch)
-    free_batch = jax.jit(jax.vmap(physics.step, in_axes=(None, 0)))(phantom_task.model, jax.tree.map(lambda x: x[::2], batch))
+    step_batch = jax.jit(jax.vmap(physics.step, in_axes=(None, 0)))  # one program for both batches
+    stepped = step_batch(phantom_task.model, batch)
+    free_batch = step_batch(phantom_task.model, jax.tree.map(lambda x: x[jnp.array([0, 0, 2])], batch))
     for i, d in enumerate(datas):
         one = jax.jit(physics.step)(phantom_task.model, d)
         np.testing.assert_allclose(stepped.qvel[i], one.qvel, rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(free_batch.qvel, stepped.qvel[::2], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(free_batch.qvel, stepped.qvel[jnp.array([0, 0, 2])], rtol=1e-5, atol=1e-6)
+    assert step_batch._cache_size() == 1
     assert float(jnp.abs(stepped.qfrc_constraint[1]).max()) > 0
 
 
@@ -110,9 +112,14 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
     """The roll-outs exactly as an iteration runs them (K noisy samples and the evaluation, vmapped and
     split over the devices) against the NumPy PD law around C's mj_step, roll-out by roll-out. On the
     door, whose tolerance is wide, also against the same roll-outs with the plain mjx.step (to 1e-4 rad):
-    the distance from C is MJX's own, not the speed changes'."""
+    the distance from C is MJX's own, not the speed changes'; and one more door roll-out, at the
+    model's default gains (ten times the task's initial ones), opens the door as in C (its angle to
+    5e-3 rad: closed loop, since an open-loop replay of contact with static friction diverges after
+    about 1.5 s even between two C solver settings)."""
     task = make_task(name, n_rollouts=5)  # every task's elites fit in 5
     rows = it.rollout_samples(task, it.init(task), jax.random.PRNGKey(3))
+    if name == "cbi_door":
+        rows = {g: jnp.concatenate([rows[g], (task.theta0[g] * (10.0 if g == "gain" else 1.0))[None]]) for g in rows}
     batch = jax.vmap(it.roll_out, in_axes=(None, 0))
     mesh = rollout_mesh(6)
     if mesh is not None:
@@ -128,7 +135,14 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
         if name == "cbi_door":
             np.testing.assert_allclose(records.q[k], plain.q[k], atol=1e-4)
             assert np.max(np.abs(records.q[k] - c)) <= np.max(np.abs(plain.q[k] - c)) + 1e-4
-    _first_update_is_sane(task, rows, step_costs, terminal_costs)
+    if name == "cbi_door":
+        door = int(task.hyper.cost["door_qpos"])
+        psi = c_pd_loop(task, jax.tree.map(lambda x: np.asarray(x[6], float), plans), all_qpos=True)[:, door]
+        psi_mjx = records.qpos[6][:, door]
+        assert psi[-1] > 0.3 and psi_mjx[-1] > 0.3
+        np.testing.assert_allclose(psi_mjx, psi, atol=5e-3)
+    rows = {g: v[:6] for g, v in rows.items()}
+    _first_update_is_sane(task, rows, jax.tree.map(lambda v: v[:6], step_costs), jax.tree.map(lambda v: v[:6], terminal_costs))
 
 
 def _first_update_is_sane(task, rows, step_costs, terminal_costs):

@@ -47,10 +47,13 @@ def test_resume_equals_the_uninterrupted_run(tmp_path, capsys):
 
 @pytest.mark.parametrize("sig", [pytest.param(signal.SIGINT, marks=pytest.mark.slow), signal.SIGTERM])
 def test_a_signal_stops_after_the_update_and_the_run_resumes(tmp_path, sig):
+    """In MuJoCo's C engine: signals and checkpoints do not depend on the engine, and its updates
+    take a fraction of MJX's on a CPU."""
     out = tmp_path / "run"
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    proc = subprocess.Popen([sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint", "--updates", "80",
-                             "--out", str(out), "--checkpoint-every", "20"], stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen([sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint", "--engine", "mujoco",
+                             "--updates", "80", "--out", str(out), "--checkpoint-every", "20"],
+                            stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.time() + 300
     while not (out / checkpoint.FILE).exists() and time.time() < deadline:  # written before the first update
         time.sleep(0.2)
@@ -65,9 +68,10 @@ def test_a_signal_stops_after_the_update_and_the_run_resumes(tmp_path, sig):
     assert len(history(out)) == done and (out / "learning_curve.png").exists()
     assert np.all(np.isfinite(ck["state"]["theta"]["traj"]))
     if sig == signal.SIGINT:  # resuming finishes the run exactly as an uninterrupted one
-        assert train.main(["--resume", str(out), "--no-plots"]) == 0  # here: compiled once for both
+        assert train.main(["--resume", str(out), "--no-plots"]) == 0  # the run's engine: the checkpoint's
         straight = tmp_path / "straight"
-        assert train.main(["--task", "phantom_viapoint", "--updates", "80", "--out", str(straight), "--no-plots"]) == 0
+        assert train.main(["--task", "phantom_viapoint", "--engine", "mujoco", "--updates", "80", "--out", str(straight),
+                           "--no-plots"]) == 0
         assert history(out) == history(straight) and same_policy(out, straight)
 
 

@@ -26,8 +26,9 @@ def c_replay(task, torques):
     return np.array(qpos), np.array(ee)
 
 
-def c_pd_loop(task, plan):
-    """The PD law of Eq. 20 in NumPy, closed around mj_step: an implementation independent of JAX."""
+def c_pd_loop(task, plan, all_qpos=False):
+    """The PD law of Eq. 20 in NumPy, closed around mj_step: an implementation independent of JAX.
+    The controlled joints' angles (N, D); all_qpos: the whole qpos (N, nq), objects included."""
     m = mujoco.MjModel.from_xml_path(task.info.model_file)
     d = mujoco.MjData(m)
     w = task.spec.wiring
@@ -37,7 +38,7 @@ def c_pd_loop(task, plan):
     for n in range(plan.q_d.shape[0]):
         q, qd = d.qpos[list(w.qpos_idx)], d.qvel[list(w.dof_idx)]
         tau = -plan.kp[n] * (q - plan.q_d[n]) - plan.kd[n] * (qd - plan.qd_d[n])
-        out.append(q.copy())
+        out.append(d.qpos.copy() if all_qpos else q.copy())
         d.ctrl[list(w.act_idx)] = np.clip(tau, -lim, lim)
         mujoco.mj_step(m, d)
     return np.array(out)
@@ -110,30 +111,3 @@ def test_bias_feedforward_adds_the_engines_bias_torque(tmp_path):
         biggest = max(biggest, float(np.max(np.abs(bias))))
         np.testing.assert_allclose(with_bias.torque[n], np.clip(pd + bias, -lim, lim), atol=2e-4)
     assert biggest > 2e-3  # the bias is large enough for the check above to notice it missing
-
-
-@pytest.mark.slow  # full tier: the door's contact model compiles for minutes; the Phantom's is checked above
-def test_door_mjx_matches_numpy_pd_loop_with_mj_step():
-    """Closed loop (open-loop torque replay of contact with static friction diverges after ~1.5 s even
-    between two C solver settings): the door opens the same way in MJX and in MuJoCo's C engine."""
-    from pi2jax.tasks import make_task
-
-    task = make_task("cbi_door")
-    theta = {"traj": task.theta0["traj"], "gain": task.theta0["gain"] * 10.0}  # the model's default gains
-    ev = jax.device_get(it.jit_evaluate(task, theta))
-    plan = jax.tree.map(lambda x: np.asarray(x, float), ev.plan)
-    m = mujoco.MjModel.from_xml_path(task.info.model_file)
-    d = mujoco.MjData(m)
-    w = task.spec.wiring
-    lim = np.asarray(task.hyper.tau_limit, float)
-    d.qpos[:] = np.asarray(task.data.qpos, float)
-    door = int(task.hyper.cost["door_qpos"])
-    psi = []
-    for n in range(plan.q_d.shape[0]):
-        q, qd = d.qpos[list(w.qpos_idx)], d.qvel[list(w.dof_idx)]
-        psi.append(d.qpos[door])
-        d.ctrl[list(w.act_idx)] = np.clip(-plan.kp[n] * (q - plan.q_d[n]) - plan.kd[n] * (qd - plan.qd_d[n]), -lim, lim)
-        mujoco.mj_step(m, d)
-    psi_mjx = np.asarray(ev.record.qpos)[:, door]
-    assert psi[-1] > 0.3 and psi_mjx[-1] > 0.3
-    np.testing.assert_allclose(psi_mjx, np.array(psi), atol=5e-3)

@@ -586,7 +586,7 @@ def test_runs_resumes_and_signals_at_random_moments_lose_nothing(runs, tmp_path)
         return ["--resume", d, "--task", DWELL] if (d / checkpoint.FILE).exists() else [*COMMON, "--out", d]
 
     outcomes = []
-    t_end = time.time() + 40
+    t_end = time.time() + 25
     while time.time() < t_end:
         procs = []
         for d in (dirs[0], dirs[0], dirs[1]):

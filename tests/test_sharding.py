@@ -6,7 +6,6 @@ import pytest
 
 from pi2jax import iteration as it
 from pi2jax.sharding import rollout_mesh
-from pi2jax.tasks import make_task
 
 
 def test_two_cpu_devices_are_there():
@@ -46,10 +45,10 @@ def test_compiled_iteration_equals_jit_iteration(phantom_task):
 
 
 @pytest.mark.slow  # full tier: CompiledIteration equals jit_iteration in the default tier
-def test_compiled_iteration_takes_back_its_own_state_with_elites():
+def test_compiled_iteration_takes_back_its_own_state_with_elites(dwell_task):
     """The state a sharded call returns (elites included) is the next call's input."""
-    task = make_task("phantom_viapoint", n_rollouts=3, n_elite=2)
-    step = it.CompiledIteration(task, rollout_mesh(4))
+    task = dwell_task  # K = 6, E = 2: tests/test_exported.py's traced iteration, compiled once for both
+    step = it.CompiledIteration(task, rollout_mesh(task.spec.n_rollouts + 1))
     state, key = it.init(task), jax.random.PRNGKey(0)
     for _ in range(3):
         key, sub = jax.random.split(key)
