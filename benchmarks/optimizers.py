@@ -13,6 +13,7 @@ updates (100) x K new roll-outs:
   pycma        CMA-ES from pycma (``cma``), one CMAEvolutionStrategy per seed in a Python loop
   evosax-cma   evosax's CMA_ES, vmapped over seeds
   evosax-snes  evosax's SNES (separable NES), vmapped over seeds
+With --decay-over-run, PI²'s methods use gamma^(1/F) for --budget-factor F instead of the task's gamma.
 The peers see theta - theta0 of every group with sigma2 > 0 in units of sqrt(sigma2_group), PI²'s
 own exploration scale, as one flat vector (a group PI² does not explore, as the switch's
 trajectory, stays at theta0), and minimise the total cost S = sum_t q_t + phi_N. Their population
@@ -183,13 +184,16 @@ def peer_population(n: int, k: int) -> int:
 class PI2Method:
     """pi2jax.optimizer.pi2 on the task's numbers, vmapped over L learners (seeds)."""
 
-    def __init__(self, task, seeds, method: str = "pi2"):
+    def __init__(self, task, seeds, method: str = "pi2", gamma_power: float = 1.0):
         import jax
         import jax.numpy as jnp
 
         from pi2jax import optimizer
 
         opt, self.params = optimizer.for_task(task, method)
+        # --decay-over-run: gamma ** (1 / F), so that F x the updates end at the exploration (sigma2
+        # gamma^n) the task's gamma reaches at the end of the paper's budget
+        self.params = self.params._replace(gamma=self.params.gamma ** gamma_power)
         self.population, n_seeds = task.spec.n_rollouts, len(seeds)
         theta0 = {g: jnp.broadcast_to(v, (n_seeds, *v.shape)) for g, v in task.theta0.items()}
         self.state = jax.vmap(lambda th: opt.init(th, self.params))(theta0)  # pi2-cma: Sigma_0 = sigma2 I
@@ -286,13 +290,13 @@ class EvosaxMethod:
         self.keys, self.state = self._tell(self.keys, self._x, jnp.asarray(_fitness(q, phi), jnp.float32), self.state, self.params)
 
 
-def make_method(name: str, task, coords, seeds, sigma0s=None):
+def make_method(name: str, task, coords, seeds, sigma0s=None, gamma_power: float = 1.0):
     if name in PEERS:
         population = peer_population(coords.n, task.spec.n_rollouts)
         if name == "pycma":
             return PycmaMethod(coords, population, seeds, sigma0s)
         return EvosaxMethod({"evosax-cma": "CMA_ES", "evosax-snes": "SNES"}[name], coords, population, seeds, sigma0s)
-    return PI2Method(task, seeds, name)
+    return PI2Method(task, seeds, name, gamma_power)
 
 
 def run_method(method, rollouts: Rollouts, budget: int, keep_at=()) -> dict:
@@ -368,8 +372,10 @@ def bench_task(task_name: str, args, log) -> dict:
                               "seeds": sweep_seeds, "wall_s": r["wall_s"]}
         log(f"  sweep {name:12s} sigma0 " + "  ".join(f"{s:g}: {m:.4g}" for s, m in zip(args.sweep, med))
             + f"  -> {chosen[name]:g} ({r['wall_s']:.0f} s)")
+    gamma_power = 1.0 / args.budget_factor if args.decay_over_run else 1.0
+    out["pi2_gamma_power"] = gamma_power
     for name in args.methods:
-        method = make_method(name, task, coords, seeds, [chosen.get(name, 1.0)] * len(seeds))
+        method = make_method(name, task, coords, seeds, [chosen.get(name, 1.0)] * len(seeds), gamma_power)
         keep = sorted({budget, max_budget})
         r = run_method(method, rollouts, max_budget, keep_at=keep)
         entry = {"population": method.population, "sigma0": chosen.get(name), "counts": r["counts"].tolist(),
@@ -448,6 +454,9 @@ def parser():
     p.add_argument("--sweep-seeds", type=cli.bounded_int(1), default=2)
     p.add_argument("--engine", choices=("mujoco", "mjx"), default="mujoco",
                    help="what runs the roll-outs (default mujoco: MuJoCo's C engine, faster on a CPU)")
+    p.add_argument("--decay-over-run", action="store_true",
+                   help="PI²'s methods decay their exploration with gamma^(1/F) for --budget-factor F, so "
+                        "that the run ends at the exploration the task's gamma reaches after the paper's budget")
     p.add_argument("--chunk", type=cli.bounded_int(2), default=None, help="rows per compiled call (default 2 (K + 1))")
     p.add_argument("--quick", action="store_true", help="CI: the example task, 3 seeds, 20 updates, sweep of 2 values on 1 seed")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
@@ -506,6 +515,8 @@ def main(argv=None) -> int:
             table(results)]
     if args.budget_factor > 1:
         text += [f"The same at {args.budget_factor}x the budget:", "", table(results, "max_budget")]
+    if args.decay_over_run:
+        text += [f"PI²'s methods ran with gamma^(1/{args.budget_factor}) (--decay-over-run).", ""]
     text += ["The peers' sigma0 sweep (median final cost at the paper's budget, seeds "
              f"100-{99 + args.sweep_seeds}):", "", sweep_table(results, args.sweep)]
     text += ["Roll-outs of the mean, per generation (not counted): " + "; ".join(

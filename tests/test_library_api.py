@@ -66,24 +66,25 @@ def test_the_optimizer_takes_any_pytree_and_per_step_noise():
     one (D, B) array; per-step noise gives samples (K, N, ...)."""
     g, w, _ = toy_problem()
     opt = optimizer.pi2(g, w, n_rollouts=4)
+    ask, tell = jax.jit(opt.ask), jax.jit(opt.tell)  # a few programs, not one per operation
     params = opt.default_params._replace(sigma2=0.3)
     key = jax.random.PRNGKey(3)
     flat = jnp.arange(18, dtype=jnp.float32).reshape(3, 6) / 10
     tree = {"a": flat[0], "b": (flat[1:],)}
-    s_flat, st_flat = opt.ask(key, opt.init(flat), params)
-    s_tree, st_tree = opt.ask(key, opt.init(tree), params)
+    s_flat, st_flat = ask(key, opt.init(flat), params)
+    s_tree, st_tree = ask(key, opt.init(tree), params)
     costs = jnp.linspace(0, 1, 4 * 60).reshape(4, 60)
-    new_flat, _ = opt.tell(s_flat, costs, st_flat, params)
+    new_flat, _ = tell(s_flat, costs, st_flat, params)
     # the same noise, arranged as the tree
     same = {"a": s_flat[:, 0], "b": (s_flat[:, 1:],)}
-    new_tree, _ = opt.tell(same, costs, st_tree, params)
+    new_tree, _ = tell(same, costs, st_tree, params)
     np.testing.assert_allclose(np.asarray(new_tree.mean["a"]), np.asarray(new_flat.mean[0]), rtol=1e-6)
     np.testing.assert_allclose(np.asarray(new_tree.mean["b"][0]), np.asarray(new_flat.mean[1:]), rtol=1e-6)
     assert jax.tree.map(jnp.shape, s_tree) == {"a": (4, 6), "b": ((4, 2, 6),)}
     per_step = optimizer.pi2(g, w, n_rollouts=4, noise_per_step=True)
-    samples, state = per_step.ask(key, per_step.init(tree), params)
+    samples, state = jax.jit(per_step.ask)(key, per_step.init(tree), params)
     assert jax.tree.map(jnp.shape, samples) == {"a": (4, 60, 6), "b": ((4, 60, 2, 6),)}
-    state, metrics = per_step.tell(samples, costs, state, params)
+    state, metrics = jax.jit(per_step.tell)(samples, costs, state, params)
     assert np.all(np.isfinite(np.asarray(state.mean["a"]))) and metrics.cost_to_go.shape == (4, 60)
 
 

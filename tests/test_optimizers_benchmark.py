@@ -44,6 +44,15 @@ def test_peer_population_fills_whole_batches_and_the_budget_is_a_step_function()
     assert optimizers.at_budget(counts, costs, 42)[0] == 3.0
 
 
+def test_decay_over_the_run_ends_at_the_papers_final_exploration(dwell_task):
+    base = optimizers.PI2Method(dwell_task, [0])
+    slow = optimizers.PI2Method(dwell_task, [0], gamma_power=1 / 5)
+    gamma = float(dwell_task.hyper.gamma)
+    assert float(base.params.gamma) == pytest.approx(gamma)
+    assert float(slow.params.gamma) ** 500 == pytest.approx(gamma ** 100, rel=1e-4)  # 5x the updates
+    assert optimizers.parser().parse_args(["--decay-over-run"]).decay_over_run
+
+
 @pytest.mark.slow  # full tier: compiles the example's roll-outs and PI²'s update
 def test_the_quick_run_spends_the_same_budget_from_the_same_start(tmp_path):
     assert optimizers.main(["--quick", "--methods", "pi2", "pycma", "--sweep", "1", "--out", str(tmp_path)]) == 0
