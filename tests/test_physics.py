@@ -137,12 +137,12 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
             assert np.max(np.abs(records.q[k] - c)) <= np.max(np.abs(plain.q[k] - c)) + 1e-4
     if name == "cbi_door":
         door = int(task.hyper.cost["door_qpos"])
-        psi = c_pd_loop(task, jax.tree.map(lambda x: np.asarray(x[6], float), plans), all_qpos=True)[:, door]
-        psi_mjx = records.qpos[6][:, door]
+        strong = task.spec.n_rollouts + 1  # the row appended above
+        psi = c_pd_loop(task, jax.tree.map(lambda x: np.asarray(x[strong], float), plans), all_qpos=True)[:, door]
+        psi_mjx = records.qpos[strong][:, door]
         assert psi[-1] > 0.3 and psi_mjx[-1] > 0.3
         np.testing.assert_allclose(psi_mjx, psi, atol=5e-3)
-    rows = {g: v[:6] for g, v in rows.items()}
-    _first_update_is_sane(task, rows, jax.tree.map(lambda v: v[:6], step_costs), jax.tree.map(lambda v: v[:6], terminal_costs))
+    _first_update_is_sane(task, rows, step_costs, terminal_costs)  # rows K + 1 on (the door's) unread
 
 
 def _first_update_is_sane(task, rows, step_costs, terminal_costs):
