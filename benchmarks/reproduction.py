@@ -382,9 +382,10 @@ def machine() -> dict:
     """The machine and the versions (python, numpy, mujoco, pi2jax, jax) behind a result."""
     import jax
 
+    from benchmarks.throughput import cpu_model
     from pi2jax.robustness import versions
 
-    return {"machine": platform.platform(), "processor": platform.processor(),
+    return {"machine": platform.platform(), "processor": cpu_model(),
             "cpus": os.cpu_count(), **versions(), "jax": jax.__version__}
 
 

@@ -73,24 +73,57 @@ def test_reproduction_md_has_a_table_for_every_task():
         assert f"<!-- reproduction:{task}:end -->" in text
 
 
+# Two CPUs round float32 differently (the compiler emits each one's instructions), and learning
+# amplifies the difference. Seed 0 of the Phantom trained on a 2-core AMD EPYC against the committed
+# run (an Intel Xeon's): the costs and their components agree to 1e-4 over the first 10 updates and
+# to 1e-3 until update 20, and it ends at 16.29 against 16.84. So the first 10 updates are held to
+# 1e-3, where a change to the code shows, and what the run ends with to what rounding can move it
+# by: the final cost to 10 %, the via-point errors to 2 mrad (a fifth of the success criterion), the
+# times to 20 ms, the success exactly.
+EARLY_UPDATES, EARLY_RTOL = 10, 1e-3
+
+
+def _final_tolerance(key: str) -> dict:
+    """The tolerance of a summary number of seed 0's run; its wall times are not compared."""
+    if key == "cost_final":
+        return dict(rtol=0.1)
+    if key.startswith("via_error_"):
+        return dict(rtol=0, atol=2e-3)  # rad
+    if key == "gains_at_kmin_from_s" or key.startswith("kp_peak_time_"):
+        return dict(rtol=0, atol=0.02)  # s
+    if key == "kp_after_1.6s_over_kmin":
+        return dict(rtol=0, atol=0.05)
+    if key == "success":
+        return dict(rtol=0, atol=0)
+    if key == "cost_20_over_initial":
+        return dict(rtol=1e-2)
+    assert key == "cost_initial", f"{key}: no tolerance chosen"
+    return dict(rtol=EARLY_RTOL)  # before any update
+
+
 @pytest.mark.slow  # full tier: a 100-update training
 def test_seed_0_of_the_phantom_matches_the_committed_docs(tmp_path):
-    """docs/phantom_viapoint/summary.json is what `python -m pi2jax.train --task phantom_viapoint`
-    gives today: the documents cannot drift from the code unnoticed. The command as a user runs it:
-    a process of its own, at XLA's default optimization level (the suite compiles at level 1, whose
-    float32 rounding, over 100 updates, moves the final cost by about 1.5 %)."""
+    """docs/phantom_viapoint/ (history.csv, summary.json) is what `python -m pi2jax.train --task
+    phantom_viapoint` gives today: the documents cannot drift from the code unnoticed. The command
+    as a user runs it: a process of its own, at XLA's default optimization level (the suite compiles
+    at level 1, whose float32 rounding, over 100 updates, moves the final cost by about 1.5 %)."""
     flags = re.sub(r"--xla_backend_optimization_level=\d+", "", os.environ.get("XLA_FLAGS", "")).strip()
     run = subprocess.run([sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint", "--out", str(tmp_path),
                           "--no-plots"], env={**os.environ, "XLA_FLAGS": flags}, capture_output=True, text=True,
                          timeout=900)
     assert run.returncode == 0, run.stderr
+    docs = ROOT / "docs" / "phantom_viapoint"
+    new_rows, old_rows = (reproduction._history(d) for d in (tmp_path, docs))
+    assert len(new_rows["cost"]) == len(old_rows["cost"]) == 101
+    for column in ("cost", "cost_acc", "cost_gain", "cost_via"):
+        np.testing.assert_allclose(new_rows[column][:EARLY_UPDATES + 1], old_rows[column][:EARLY_UPDATES + 1],
+                                   rtol=EARLY_RTOL, err_msg=column)
     new = json.loads((tmp_path / "summary.json").read_text())
-    old = json.loads((ROOT / "docs" / "phantom_viapoint" / "summary.json").read_text())
+    old = json.loads((docs / "summary.json").read_text())
     assert set(new) == set(old)
     for key in new:
-        if key.endswith("_s") and key != "gains_at_kmin_from_s":
-            continue  # wall times
-        np.testing.assert_allclose(new[key], old[key], rtol=1e-3, atol=1e-5, err_msg=key)
+        if key not in ("compile_s", "updates_s"):  # wall times
+            np.testing.assert_allclose(new[key], old[key], **_final_tolerance(key), err_msg=key)
 
 
 @pytest.mark.parametrize("task", sorted(TASKS))
