@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pi2jax import rundir
+from pi2jax import npy_entries, rundir
 
 FILE = "checkpoint.npz"
 FORMAT = 2  # meta "format"; a checkpoint without one is of the first format (its meta holds "rows")
@@ -77,23 +77,14 @@ class _Archive:
         for info in infos:
             if not _NAME.match(info.filename) or info.filename[:-4] in self.members:
                 raise ValueError(f"{path} has an unexpected member {info.filename!r}")
-            with self.zip.open(info) as f:
-                version = np.lib.format.read_magic(f)
-                read = {(1, 0): np.lib.format.read_array_header_1_0,
-                        (2, 0): np.lib.format.read_array_header_2_0}.get(version)
-                if read is None:
-                    raise ValueError(f"{path}: member {info.filename} has an unknown format")
-                shape, fortran, dtype = read(f, max_header_size=10_000)
-                header = f.tell()
             name = info.filename[:-4]
-            if dtype.hasobject or dtype.fields is not None or dtype.kind not in "biufU":
-                raise ValueError(f"{path}: member {name} has dtype {dtype}, not a plain number array")
-            size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize if shape else dtype.itemsize
-            if info.file_size != header + size:
-                what = "more" if info.file_size > header + size else "fewer"
-                raise ValueError(f"{path}: member {name} holds {what} bytes ({info.file_size}) than "
-                                 f"its header says ({header + size})")
-            self.members[name] = (tuple(shape), dtype)
+            try:
+                entry = npy_entries.read_header(self.zip, info)
+            except npy_entries.EntryError as err:
+                raise ValueError(f"{path}: member {name} {err}") from None
+            if entry.dtype.kind not in "biufU":
+                raise ValueError(f"{path}: member {name} has dtype {entry.dtype}, not a plain number array")
+            self.members[name] = (entry.shape, entry.dtype)
 
     def read(self, name: str) -> np.ndarray:
         with self.zip.open(f"{name}.npy") as f:

@@ -12,9 +12,9 @@ import os
 import zipfile
 import zlib
 from pathlib import Path
-from typing import NamedTuple
-
 import numpy as np
+
+from pi2jax import npy_entries
 
 REQUIRED = ("task", "joint_names", "dt", "q_d", "qd_d", "kp", "kd", "model_sha256")
 # The loader's limits.
@@ -77,20 +77,11 @@ def _fail(path, detail: str) -> PolicyError:
     return PolicyError(f"{path}: {detail}")
 
 
-class Member(NamedTuple):
-    """A member's zip entry and what its .npy header says, read before any of its data."""
-
-    info: zipfile.ZipInfo
-    shape: tuple
-    dtype: np.dtype
-
-
 def checked_headers(zf: zipfile.ZipFile, path, known=MEMBERS) -> dict:
-    """{name: Member} of the members of an open .npz ``zf`` named in ``known`` (others are never
-    read), from their .npy headers alone. Each name at most once, no Python objects or records,
-    and each entry holding, uncompressed, exactly the data its header describes: so an entry's
-    size is its shape's, checked before anything is read. Raises PolicyError (one line, naming
-    ``path``); the zip's own errors (OSError, zipfile.BadZipFile, ValueError) pass through."""
+    """{name: npy_entries.Entry} of the members of an open .npz ``zf`` named in ``known`` (others
+    are never read), from their .npy headers alone (:func:`pi2jax.npy_entries.read_header`), each
+    name at most once. Raises PolicyError (one line, naming ``path``); the zip's own errors
+    (OSError, zipfile.BadZipFile, ValueError) pass through."""
     entries = [i for i in zf.infolist()
                if i.filename.endswith(".npy") and i.filename[:-4] in known]
     names = [i.filename[:-4] for i in entries]
@@ -100,21 +91,10 @@ def checked_headers(zf: zipfile.ZipFile, path, known=MEMBERS) -> dict:
     out = {}
     for info in entries:
         name = info.filename[:-4]
-        with zf.open(info) as f:
-            version = np.lib.format.read_magic(f)
-            if version not in ((1, 0), (2, 0)):
-                raise _fail(path, f"{name} is a .npy of version {version}, not 1.0 or 2.0")
-            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                           else np.lib.format.read_array_header_2_0)
-            shape, _, dtype = read_header(f)
-            header = f.tell()
-        if dtype.hasobject or dtype.fields is not None:
-            raise _fail(path, f"{name} holds Python objects or records, not numbers or text")
-        nbytes = math.prod(shape) * dtype.itemsize
-        if info.file_size != header + nbytes:
-            raise _fail(path, f"{name} is damaged: its header describes {nbytes} bytes of data, "
-                              f"its zip entry holds {info.file_size - header}")
-        out[name] = Member(info, tuple(shape), dtype)
+        try:
+            out[name] = npy_entries.read_header(zf, info)
+        except npy_entries.EntryError as err:
+            raise _fail(path, f"{name} {err}") from None
     return out
 
 

@@ -138,15 +138,14 @@ def load_checked(path, task_name: str | None = None):
     from pi2jax import policy as policy_file
     from pi2jax.tasks import make_task
 
-    def read(**kwargs):
+    def read(load, **kwargs):
         try:
-            return policy_file.load(path, **kwargs)
+            return load(path, **kwargs)
         except ValueError as err:
             raise ValueError(str(err).replace("cannot read ", "cannot read --policy ", 1)) from None
 
-    names = read(names=("task", "task_ref"))
-    learned_on = str(names["task"])
-    name = cli.task_to_build(path, str(names.get("task_ref", learned_on)), task_name)
+    learned_on, task_ref = read(policy_file.task_names)
+    name = cli.task_to_build(path, task_ref, task_name)
     try:
         task = make_task(name)  # an unknown task or module: the same one-line ValueError
     except (ValueError, FileNotFoundError) as err:
@@ -155,7 +154,7 @@ def load_checked(path, task_name: str | None = None):
     n, d = spec.dmp.n_steps, spec.dmp.n_dofs
     if info.name != learned_on:
         raise ValueError(f"{path} was learned on task {learned_on!r}, not {info.name!r}")
-    policy = read(shape=(n, d), for_task=f"task {name}")
+    policy = read(policy_file.load, shape=(n, d), for_task=f"task {name}")
     if (list(policy["joint_names"]) != list(info.joint_names)
             or abs(float(policy["dt"]) - spec.dmp.dt) > 1e-12):
         raise ValueError(f"{path} does not match task {name}: joints or control period differ")

@@ -23,6 +23,7 @@ import threading
 import time
 import traceback
 from pathlib import Path
+from typing import NamedTuple
 
 from pi2jax import cli, distributed, rundir
 from pi2jax.names import ENGINES, METHODS
@@ -468,26 +469,41 @@ def _locked(args, signals: _Signals, out: Path, lock: list, settings) -> int:
         with signals.held():
             rec.make_dirs()
             rec.open_histories()
-        return _train(args, signals, out, task, settings, config, runtime, mesh, state, key, rec,
-                      export_dir, t_start)
+        run = _Run(args, signals, out, task, settings, config, runtime, mesh, rec, export_dir)
+        return _train(run, state, key, t_start)
     finally:
         rec.close_histories()
 
 
-def _train(args, signals, out, task, settings, config, runtime, mesh, state, key, rec, export_dir,
-           t_start) -> int:
-    """Compile, make the updates, write the final files; the exit code."""
+class _Run(NamedTuple):
+    """What a run is fixed to once its directory is locked and its task built."""
+    args: argparse.Namespace
+    signals: _Signals
+    out: Path           # the run's directory
+    task: object        # pi2jax.task.Task
+    settings: dict      # the run's settings: its task, seeds, updates, engine, ...
+    config: dict        # the part of them a checkpoint keeps (CONFIG)
+    runtime: dict       # what a resume must find again: devices, processes, engine
+    mesh: object        # the devices the roll-outs or learners split over, or None
+    rec: object         # the recorder: pi2jax.recorder.Recorder, or one writing nothing
+    export_dir: str     # where lowered iterations are cached
+
+
+def _train(run: _Run, state, key, t_start: float) -> int:
+    """Compile, make the updates from ``state`` and ``key``, write the final files; the exit code."""
     import jax
     import numpy as np
 
     from pi2jax import iteration as it
 
+    args, signals, out, task, settings = run.args, run.signals, run.out, run.task, run.settings
+    config, runtime, mesh, rec = run.config, run.runtime, run.mesh, run.rec
     spec, info = task.spec, task.info
     updates, n_seeds = settings["updates"], settings["seeds"]
     batched = n_seeds > 1
     seeds = rec.seeds
     start = rec.start
-    step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None, export_dir=export_dir)
+    step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None, export_dir=run.export_dir)
     signals.defer()  # from here on a signal stops the run after the current update
     distributed.barrier("compiled")  # several processes: the first update starts together
     if distributed.agree(bool(signals.received)):  # one that arrived during compilation, swallowed there

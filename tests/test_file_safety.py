@@ -2,6 +2,7 @@
 read, finite values, and no code that the file names is imported. Every refusal is one line and
 exit 2 from python -m pi2jax.replay and python -m pi2jax.robustness."""
 
+import io
 import math
 import os
 import sys
@@ -120,7 +121,15 @@ def test_files_that_are_not_policies(tmp_path, capsys):
         for k, v in [*SOURCE.items(), ("kp", SOURCE["kp"])]:
             with zf.open(f"{k}.npy", "w") as f:
                 np.lib.format.write_array(f, np.asarray(v))
+    version_3 = tmp_path / "version_3.npz"
+    with zipfile.ZipFile(version_3, "w") as zf:
+        for k, v in SOURCE.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asarray(v), version=(2, 0))
+            data = buf.getvalue()
+            zf.writestr(f"{k}.npy", data[:6] + b"\x03" + data[7:] if k == "kd" else data)
     cases = [
+        (version_3, "kd is a .npy of version (3, 0), not 1.0 or 2.0"),
         (truncated, "cannot read --policy"), (npy, "cannot read --policy"),
         (empty, "cannot read --policy"), (tmp_path, "cannot read --policy"),
         (pickled, "q_sim holds Python objects"), (twice, "holds kp more than once"),

@@ -425,11 +425,11 @@ def npy(array, allow_pickle=False):
 
 @pytest.mark.parametrize("change, message", [
     (lambda m: m.__setitem__("theta_traj.npy", m["theta_traj.npy"] + b"\0" * 4096),
-     "member theta_traj holds more bytes"),
-    (lambda m: m.__setitem__("theta_traj.npy", m["theta_traj.npy"][:-8]), "member theta_traj holds fewer bytes"),
+     "member theta_traj is damaged: its header describes"),
+    (lambda m: m.__setitem__("theta_traj.npy", m["theta_traj.npy"][:-8]), "member theta_traj is damaged: its header describes"),
     (lambda m: m.__setitem__("evil.npy", npy(np.zeros(2))), "unexpected member 'evil'"),
     (lambda m: m.__setitem__("theta_traj.npy", npy(np.array([print], object), allow_pickle=True)),
-     "member theta_traj has dtype object"),
+     "member theta_traj holds Python objects or records"),
     (lambda m: m.pop("elite_valid.npy"), "lacks member elite_valid"),
     (lambda m: m.__setitem__("theta_traj.npy", npy(np.zeros((2, 10), np.int64))),
      "member theta_traj has dtype int64"),
