@@ -464,6 +464,14 @@ def parser():
     return p
 
 
+def _shown(path: Path) -> str:
+    """A path as a report records it: relative to the repository when inside it (the default --out)."""
+    try:
+        return str(path.resolve().relative_to(Path(__file__).resolve().parents[1]))
+    except ValueError:
+        return str(path)
+
+
 def main(argv=None) -> int:
     p = parser()
     args = p.parse_args(argv)
@@ -505,19 +513,20 @@ def main(argv=None) -> int:
             return 2
     meta["wall_s"] = round(time.perf_counter() - t0, 1)
     command = "python -m benchmarks.optimizers" + (" " + " ".join(argv if argv is not None else sys.argv[1:])).rstrip()
-    report = {"command": command, "machine": meta, "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+    report = {"command": command, "machine": meta, "settings": {k: (_shown(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
               "results": results}
     args.out.mkdir(parents=True, exist_ok=True)
     stem = args.out / ("optimizers-quick" if args.quick else "optimizers")
     Path(f"{stem}.json").write_text(json.dumps(report, indent=1, default=float) + "\n")
+    budget = "the paper's budget" if args.updates == DEFAULT_UPDATES else f"a budget of {args.updates:g} updates"
     text = [f"{command}: {meta['cpu']}, {meta['cores']} cores; {meta['wall_s']:.0f} s", "",
-            f"Cost of the noiseless mean after 20 / 50 / 100 % of the paper's budget (median, interquartile range, {args.seeds} seeds):", "",
+            f"Cost of the noiseless mean after 20 / 50 / 100 % of {budget} (median, interquartile range, {args.seeds} seeds):", "",
             table(results)]
     if args.budget_factor > 1:
         text += [f"The same at {args.budget_factor}x the budget:", "", table(results, "max_budget")]
     if args.decay_over_run:
         text += [f"PI²'s methods ran with gamma^(1/{args.budget_factor}) (--decay-over-run).", ""]
-    text += ["The peers' sigma0 sweep (median final cost at the paper's budget, seeds "
+    text += [f"The peers' sigma0 sweep (median final cost at {budget}, seeds "
              f"100-{99 + args.sweep_seeds}):", "", sweep_table(results, args.sweep)]
     text += ["Roll-outs of the mean, per generation (not counted): " + "; ".join(
         f"{short(r['task'])} " + ", ".join(f"{n} 1/{m['population'] + 1}" for n, m in r["methods"].items()) for r in results)

@@ -7,7 +7,7 @@ when the arm must be stiff: while it holds the point, against gravity. Elsewhere
 they buy.
 
     python -m pi2jax.train --task examples.planar_dwell:make_task --out runs/planar_dwell
-    python -m pi2jax.replay --policy runs/planar_dwell/policy.npz
+    python -m pi2jax.replay --policy runs/planar_dwell/policy.npz --task examples.planar_dwell:make_task
     python examples/planar_dwell.py          # the walk-through of docs/library.md
 
 Everything a task needs is here: an MJCF model (as text), the joints, a cost function in JAX, and numbers.

@@ -103,8 +103,9 @@ def configure_cpu(devices: int | None = None) -> CpuSettings:
     It never overrides a choice already made: a ``JAX_NUM_CPU_DEVICES`` in the environment, a
     ``jax_num_cpu_devices`` set in ``jax.config`` or an ``--xla_force_host_platform_device_count`` in
     ``XLA_FLAGS`` keeps its device count, and an ``XLA_FLAGS`` that mentions the fusion emitters
-    keeps its value. Raises RuntimeError (one line) once JAX has started, when these can no longer
-    change. The device count goes to ``jax.config`` (this
+    keeps its value; so does what an earlier call set (a second call changes nothing: the returned
+    settings say what holds, and ``changed`` is empty). Raises RuntimeError (one line) once JAX has
+    started, when these can no longer change. The device count goes to ``jax.config`` (this
     process only); the flag to ``XLA_FLAGS``, which child processes inherit.
     """
     if devices is not None and (not isinstance(devices, int) or devices < 1):

@@ -346,7 +346,7 @@ def test_the_project_speaks_of_itself_only():
     banned = re.compile(r"(?i:\bissue #?\d+|\btargets\b|\bdesign\.md)|\bMISSED\b"
                         r"|/work/|/tmp/|/home/")
     sources = [p for folder in ("pi2jax", "benchmarks", "tests", "examples", "robots", ".ci")
-               for p in sorted((ROOT / folder).rglob("*")) if p.is_file() and p.suffix in (".py", ".xml", ".md", "")]
+               for p in sorted((ROOT / folder).rglob("*")) if p.is_file() and p.suffix in (".py", ".xml", ".md", ".json", "")]
     paths = [*FILES, "REPRODUCTION.md", "pyproject.toml",
              *(str(p.relative_to(ROOT)) for p in sources if p.name != "test_docs.py")]
     for path in paths:
