@@ -3,6 +3,7 @@
     python -m benchmarks.optimizers                     # all five tasks, 10 seeds, the paper's budget
     python -m benchmarks.optimizers --budget-factor 5   # the same, run to 5x the budget (both reported)
     python -m benchmarks.optimizers --quick             # CI: the example task, 3 seeds, 20 % budget
+    python -m benchmarks.optimizers --report benchmarks/results/optimizers.json   # its tables and figure again
 
 Every method starts from the task's theta0 and spends the same roll-out budget, the task's default
 updates (100) x K new roll-outs:
@@ -60,7 +61,17 @@ SUCCESS = {
 
 
 def short(task_name: str) -> str:
-    return task_name.split(":")[0].rsplit(".", 1)[-1]
+    """A task's name in tables: "phantom_viapoint"; "planar_dwell" for "examples.planar_dwell:make_task";
+    the function's name for any other "module:function"."""
+    module, _, function = task_name.partition(":")
+    return function if function and function != "make_task" else module.rsplit(".", 1)[-1]
+
+
+def success_measures(task_name: str) -> list:
+    """SUCCESS of a task, or of the task a variant is named after ("cbi_door_..." is the door's)."""
+    if task_name in SUCCESS:
+        return SUCCESS[task_name]
+    return next((v for k, v in SUCCESS.items() if short(task_name).startswith(k)), [])
 
 
 def require_extra(prog: str, methods=PEERS) -> None:
@@ -419,7 +430,7 @@ def table(results: list[dict], budget_key: str = "budget") -> str:
             cells = [_q(at_budget(counts, costs, f * b)) for f in FRACTIONS]
             sums = m["success"][str(b)]
             succ = []
-            for key, label, fmt in SUCCESS.get(res["task"], []):
+            for key, label, fmt in success_measures(res["task"]):
                 vals = [s.get(key) for s in sums if s.get(key) is not None]
                 if not vals:
                     continue
@@ -461,6 +472,9 @@ def parser():
     p.add_argument("--quick", action="store_true", help="CI: the example task, 3 seeds, 20 updates, sweep of 2 values on 1 seed")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     p.add_argument("--no-plot", action="store_true")
+    p.add_argument("--report", type=Path, metavar="JSON",
+                   help="run nothing: write the tables (.md) and the figure (.png) of a stored run's JSON again, "
+                        "beside it")
     return p
 
 
@@ -475,6 +489,15 @@ def _shown(path: Path) -> str:
 def main(argv=None) -> int:
     p = parser()
     args = p.parse_args(argv)
+    if args.report is not None:
+        try:
+            report = json.loads(args.report.read_text())
+            print(write_report(report, args.report.with_suffix(""), plot=not args.no_plot))
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            print(f"{p.prog}: --report {args.report}: not a report this benchmark wrote "
+                  f"({type(err).__name__}: {err})", file=sys.stderr)
+            return 2
+        return 0
     if args.quick:
         args.tasks = args.tasks or ["examples.planar_dwell:make_task"]
         args.seeds, args.updates, args.sweep, args.sweep_seeds = min(args.seeds, 3), min(args.updates, 20), args.sweep[:2], 1
@@ -518,29 +541,38 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     stem = args.out / ("optimizers-quick" if args.quick else "optimizers")
     Path(f"{stem}.json").write_text(json.dumps(report, indent=1, default=float) + "\n")
-    budget = "the paper's budget" if args.updates == DEFAULT_UPDATES else f"a budget of {args.updates:g} updates"
+    print(write_report(report, stem, plot=not args.no_plot))
+    log(f"wrote {stem}.json, .md{'' if args.no_plot else ', .png'} in {meta['wall_s']:.0f} s")
+    return 0
+
+
+def write_report(report: dict, stem: Path, plot: bool = True) -> str:
+    """``stem``.md (the tables) and ``stem``.png (the learning curves) of a run's report (its
+    JSON, as main writes it); the tables' text."""
+    command, meta, settings, results = (report[k] for k in ("command", "machine", "settings", "results"))
+    factor = settings["budget_factor"]
+    budget = ("the paper's budget" if settings["updates"] == DEFAULT_UPDATES
+              else f"a budget of {settings['updates']:g} updates")
     text = [f"{command}: {meta['cpu']}, {meta['cores']} cores; {meta['wall_s']:.0f} s", "",
-            f"Cost of the noiseless mean after 20 / 50 / 100 % of {budget} (median, interquartile range, {args.seeds} seeds):", "",
-            table(results)]
-    if args.budget_factor > 1:
-        text += [f"The same at {args.budget_factor}x the budget:", "", table(results, "max_budget")]
-    if args.decay_over_run:
-        text += [f"PI²'s methods ran with gamma^(1/{args.budget_factor}) (--decay-over-run).", ""]
+            f"Cost of the noiseless mean after 20 / 50 / 100 % of {budget} (median, interquartile range, "
+            f"{settings['seeds']} seeds):", "", table(results)]
+    if factor > 1:
+        text += [f"The same at {factor}x the budget:", "", table(results, "max_budget")]
+    if settings.get("decay_over_run"):
+        text += [f"PI²'s methods ran with gamma^(1/{factor}) (--decay-over-run).", ""]
     text += [f"The peers' sigma0 sweep (median final cost at {budget}, seeds "
-             f"100-{99 + args.sweep_seeds}):", "", sweep_table(results, args.sweep)]
+             f"100-{99 + settings['sweep_seeds']}):", "", sweep_table(results, settings["sweep"])]
     text += ["Roll-outs of the mean, per generation (not counted): " + "; ".join(
         f"{short(r['task'])} " + ", ".join(f"{n} 1/{m['population'] + 1}" for n, m in r["methods"].items()) for r in results)
         + " of each method's simulated roll-outs."]
     Path(f"{stem}.md").write_text("\n".join(text) + "\n")
-    if not args.no_plot:
+    if plot:
         from pi2jax import plots
 
         curves = [{"task": short(r["task"]), "method": n, "counts": m["counts"], "costs": m["costs"], "budget": r["budget"]}
                   for r in results for n, m in r["methods"].items()]
-        plots.optimizer_curves(curves, f"{stem}.png", title=f"{args.seeds} seeds, median and interquartile range")
-    print("\n".join(text))
-    log(f"wrote {stem}.json, .md{'' if args.no_plot else ', .png'} in {meta['wall_s']:.0f} s")
-    return 0
+        plots.optimizer_curves(curves, f"{stem}.png", title=f"{settings['seeds']} seeds, median and interquartile range")
+    return "\n".join(text)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,8 @@ trains one.
                                  model 10 % off, as on a real robot)
   kuka_viapoint_gravcomp         the product's KUKA task (gravity fully compensated), under the name the
                                  benchmark results of docs/performance.md use
+  cbi_door_wide_trajectory_noise the door with 16x its trajectory exploration variance
+                                 (docs/optimizers.md)
 """
 
 from __future__ import annotations
@@ -87,6 +89,15 @@ def cbi_door_paper_noise_relative(**overrides):
     return _renamed(task, "cbi_door_paper_noise_relative")
 
 
+def cbi_door_wide_trajectory_noise(**overrides):
+    """The door with 16 times its trajectory exploration variance (4 times the standard deviation):
+    the optimizer benchmark's check of what limits PI² on the door (docs/optimizers.md)."""
+    from pi2jax.tasks import cbi_door
+
+    task = cbi_door.make_task(sigma2_traj=16 * cbi_door.SIGMA2_TRAJ, **overrides)
+    return _renamed(task, "cbi_door_wide_trajectory_noise")
+
+
 def phantom_switch_margin(**overrides):
     """The switch whose cost asks for the lever 0.1 rad past its threshold (a margin)."""
     from pi2jax.tasks import phantom_switch
@@ -112,5 +123,5 @@ def phantom_switch_8_rollouts(**overrides):
 
 VARIANTS |= {f.__name__: f for f in (
     phantom_switch_paper_noise, phantom_switch_paper_noise_relative, cbi_door_paper_noise,
-    cbi_door_paper_noise_relative, phantom_switch_margin, phantom_switch_noise_per_step,
+    cbi_door_paper_noise_relative, cbi_door_wide_trajectory_noise, phantom_switch_margin, phantom_switch_noise_per_step,
     phantom_switch_8_rollouts)}

@@ -1,7 +1,9 @@
 """benchmarks.optimizers: the peers' coordinates and budget accounting, the missing extra, and a quick run."""
 
 import json
+import shutil
 import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -51,6 +53,31 @@ def test_decay_over_the_run_ends_at_the_papers_final_exploration(dwell_task):
     assert float(base.params.gamma) == pytest.approx(gamma)
     assert float(slow.params.gamma) ** 500 == pytest.approx(gamma ** 100, rel=1e-4)  # 5x the updates
     assert optimizers.parser().parse_args(["--decay-over-run"]).decay_over_run
+
+
+def test_a_stored_report_is_written_again_as_it_was(tmp_path, capsys):
+    """--report: the committed door run's JSON gives its committed tables again, the task named and
+    its success measured; a file that is not a report is one line, exit 2."""
+    results = Path(optimizers.__file__).parent / "results"
+    for run in ("optimizers-5x-door", "optimizers-5x-door-wide"):
+        shutil.copy(results / run / "optimizers.json", tmp_path / f"{run}.json")
+        assert optimizers.main(["--report", str(tmp_path / f"{run}.json"), "--no-plot"]) == 0
+        assert (tmp_path / f"{run}.md").read_text() == (results / run / "optimizers.md").read_text()
+    wide = (tmp_path / "optimizers-5x-door-wide.md").read_text()
+    assert "| cbi_door_wide_trajectory_noise | pi2 |" in wide and "door open 10/10" in wide
+    capsys.readouterr()
+    (tmp_path / "bad.json").write_text("{}")
+    assert optimizers.main(["--report", str(tmp_path / "bad.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a report this benchmark wrote" in err
+
+
+def test_task_names_in_tables():
+    assert optimizers.short("phantom_viapoint") == "phantom_viapoint"
+    assert optimizers.short("examples.planar_dwell:make_task") == "planar_dwell"
+    assert optimizers.short("benchmarks.variants:cbi_door_wide_trajectory_noise") == "cbi_door_wide_trajectory_noise"
+    assert optimizers.success_measures("benchmarks.variants:cbi_door_wide_trajectory_noise") == optimizers.SUCCESS["cbi_door"]
+    assert optimizers.success_measures("mine:arm") == []
 
 
 @pytest.mark.slow  # full tier: compiles the example's roll-outs and PI²'s update
