@@ -123,5 +123,5 @@ def phantom_switch_8_rollouts(**overrides):
 
 VARIANTS |= {f.__name__: f for f in (
     phantom_switch_paper_noise, phantom_switch_paper_noise_relative, cbi_door_paper_noise,
-    cbi_door_paper_noise_relative, cbi_door_wide_trajectory_noise, phantom_switch_margin, phantom_switch_noise_per_step,
-    phantom_switch_8_rollouts)}
+    cbi_door_paper_noise_relative, cbi_door_wide_trajectory_noise, phantom_switch_margin,
+    phantom_switch_noise_per_step, phantom_switch_8_rollouts)}

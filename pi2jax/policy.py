@@ -12,6 +12,7 @@ import os
 import zipfile
 import zlib
 from pathlib import Path
+
 import numpy as np
 
 from pi2jax import npy_entries
