@@ -65,12 +65,12 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed,
 
 
 class _Archive:
-    """The members of a checkpoint, checked from their headers alone: {name: (shape, dtype)}."""
+    """The members of a checkpoint, checked from their headers alone: {name: npy_entries.Entry}."""
 
     def __init__(self, path: Path):
         self.path = path
         self.zip = zipfile.ZipFile(path)
-        self.members: dict[str, tuple[tuple, np.dtype]] = {}
+        self.members: dict[str, npy_entries.Entry] = {}
         infos = self.zip.infolist()
         if len(infos) > 100_000:
             raise ValueError(f"{path} has {len(infos)} members")
@@ -84,15 +84,14 @@ class _Archive:
                 raise ValueError(f"{path}: member {name} {err}") from None
             if entry.dtype.kind not in "biufU":
                 raise ValueError(f"{path}: member {name} has dtype {entry.dtype}, not a plain number array")
-            self.members[name] = (entry.shape, entry.dtype)
+            self.members[name] = entry
 
     def read(self, name: str) -> np.ndarray:
         with self.zip.open(f"{name}.npy") as f:
             return np.lib.format.read_array(f, allow_pickle=False)
 
     def bytes_of(self, name: str) -> int:
-        shape, dtype = self.members[name]
-        return int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        return self.members[name].nbytes
 
     def close(self):
         self.zip.close()
@@ -114,7 +113,7 @@ def _meta(archive: _Archive) -> dict:
     path = archive.path
     if "meta" not in archive.members:
         raise ValueError(f"{path} lacks its meta member")
-    shape, dtype = archive.members["meta"]
+    shape, dtype = archive.members["meta"].shape, archive.members["meta"].dtype
     if shape != () or dtype.kind != "U" or archive.bytes_of("meta") > MAX_META_BYTES:
         raise ValueError(f"{path}: member meta is not a JSON string of at most "
                          f"{MAX_META_BYTES >> 20} MiB")
@@ -239,7 +238,7 @@ def _load(archive: _Archive, expect, snapshot_shapes) -> dict:
         raise ValueError(f"{path} has an unexpected member {extra[0]!r}")
     kinds = {"update": "iu", "key": "u", "elite_valid": "b"}
     for name in names - {"meta"}:
-        shape, dtype = members[name]
+        shape, dtype = members[name].shape, members[name].dtype
         if dtype.kind not in kinds.get(name, "f"):
             raise ValueError(f"{path}: member {name} has dtype {dtype}, which a checkpoint does "
                              "not hold")

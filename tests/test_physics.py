@@ -128,9 +128,12 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
     if name == "cbi_door":
         monkeypatch.setattr(physics, "step", physics.mjx.step)
         plain = jax.device_get(jax.jit(batch)(task, rows)[1])
+
+    def plan_of(k):  # roll-out k's plan, in float64 for C
+        return jax.tree.map(lambda x: np.asarray(x[k], float), plans)
+
     for k in range(6):
-        plan = jax.tree.map(lambda x, k=k: np.asarray(x[k], float), plans)
-        c = c_pd_loop(task, plan)
+        c = c_pd_loop(task, plan_of(k))
         np.testing.assert_allclose(records.q[k], c, atol=atol)
         if name == "cbi_door":
             np.testing.assert_allclose(records.q[k], plain.q[k], atol=1e-4)
@@ -138,7 +141,7 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
     if name == "cbi_door":
         door = int(task.hyper.cost["door_qpos"])
         strong = task.spec.n_rollouts + 1  # the row appended above
-        psi = c_pd_loop(task, jax.tree.map(lambda x: np.asarray(x[strong], float), plans), all_qpos=True)[:, door]
+        psi = c_pd_loop(task, plan_of(strong), all_qpos=True)[:, door]
         psi_mjx = records.qpos[strong][:, door]
         assert psi[-1] > 0.3 and psi_mjx[-1] > 0.3
         np.testing.assert_allclose(psi_mjx, psi, atol=5e-3)
