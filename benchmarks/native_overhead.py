@@ -3,7 +3,7 @@
     python -m benchmarks.native_overhead                         # all tasks, K = 4, 64 and 256
     python -m benchmarks.native_overhead --tasks cbi_door --rollouts 4
 
-The ``mujoco`` engine (``pi2jax.native_engine``) runs a whole compiled PI² iteration in which the K + 1
+The ``mujoco`` engine (``pi2jax.engines.mujoco``) runs a whole compiled PI² iteration in which the K + 1
 roll-outs leave XLA through one ``jax.pure_callback`` into ``mujoco.rollout``. Each repetition times one
 iteration and, inside it, the parts of the callback's host work (the engine's own methods, wrapped with
 timers for this measurement):
@@ -88,7 +88,8 @@ def measure(task_name: str, k: int, reps: int) -> dict:
     import jax
 
     from pi2jax import iteration as it
-    from pi2jax.native_engine import pd_actuator_model, use_engine
+    from pi2jax.engines import use_engine
+    from pi2jax.engines.mujoco import pd_actuator_model
     from benchmarks.throughput import task_with_rollouts
 
     task = use_engine(task_with_rollouts(task_name, k), "mujoco")

@@ -7,7 +7,7 @@
 
 Every method starts from the task's theta0 and spends the same roll-out budget, the task's default
 updates (100) x K new roll-outs:
-  pi2          pi2jax.optimizer.pi2 with the task's K, elites, sigma2 per group, gamma and h; it is
+  pi2          pi2jax.optimizer.make with the task's K, elites, sigma2 per group, gamma and h; it is
                told the per-step costs (K, N); its E reused elites cost no roll-outs
   pibb         the same with method="pibb" (PI^BB: one probability per roll-out from its total cost)
   pi2-cma      the same with method="pi2-cma" (PI²'s mean update, an adapted covariance per DOF)
@@ -45,7 +45,7 @@ import numpy as np
 from pi2jax import cli
 
 TASK_NAMES = ("phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door", "examples.planar_dwell:make_task")
-PI2_METHODS = ("pi2", "pibb", "pi2-cma")  # pi2jax.optimizer.pi2(..., method=)
+PI2_METHODS = ("pi2", "pibb", "pi2-cma")  # pi2jax.optimizer.make(..., method=)
 PEERS = ("pycma", "evosax-cma", "evosax-snes")
 SWEEP = (0.3, 1.0, 3.0, 10.0)  # sigma0 in units of sqrt(sigma2_group)
 FRACTIONS = (0.2, 0.5, 1.0)
@@ -104,13 +104,11 @@ class Rollouts:
 
         import pi2jax
         from pi2jax import iteration as it
-        from pi2jax.sharding import rollout_mesh, shard_rollouts
+        from pi2jax.sharding import rollout_mesh
 
         self.task, self.chunk, n = task, chunk, task.spec.dmp.n_steps
-        batch = jax.vmap(it.roll_out, in_axes=(None, 0))
         mesh = rollout_mesh(chunk)
-        if mesh is not None and task.spec.engine == "mjx":  # the native engine threads by itself
-            batch = shard_rollouts(batch, mesh)
+        batch = task.spec.engine.batched(it.roll_out, mesh)  # split over the devices where it shards
 
         def run(task, rows):
             plans, records, step, terminal = batch(task, rows)
@@ -193,25 +191,31 @@ def peer_population(n: int, k: int) -> int:
 
 
 class PI2Method:
-    """pi2jax.optimizer.pi2 on the task's numbers, vmapped over L learners (seeds)."""
+    """pi2jax.optimizer.make on the task's numbers, vmapped over L learners (seeds)."""
 
     def __init__(self, task, seeds, method: str = "pi2", gamma_power: float = 1.0):
         import jax
         import jax.numpy as jnp
 
         from pi2jax import optimizer
+        from pi2jax.plans import policy_basis
 
-        opt, self.params = optimizer.for_task(task, method)
+        # the task's optimizer (optimizer.for_task), but drawing the noise of theta's leaves in tree
+        # order, as a user's own problem does (for_task draws "traj" first, as the CLI's iteration)
+        _, self.params = optimizer.for_task(task, method)
+        spec = task.spec
+        opt = optimizer.make(*policy_basis(task), n_rollouts=spec.n_rollouts, n_elite=spec.n_elite,
+                             noise_per_step=spec.noise_per_step, method=method)
         # --decay-over-run: gamma ** (1 / F), so that F x the updates end at the exploration (sigma2
         # gamma^n) the task's gamma reaches at the end of the paper's budget
         self.params = self.params._replace(gamma=self.params.gamma ** gamma_power)
         self.population, n_seeds = task.spec.n_rollouts, len(seeds)
         theta0 = {g: jnp.broadcast_to(v, (n_seeds, *v.shape)) for g, v in task.theta0.items()}
-        self.state = jax.vmap(lambda th: opt.init(th, self.params))(theta0)  # pi2-cma: Sigma_0 = sigma2 I
+        self.state = jax.vmap(lambda th: opt.init(None, th, self.params))(theta0)  # pi2-cma: Sigma_0 = sigma2 I
         self.keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
         split = jax.vmap(jax.random.split)
         self._ask = jax.jit(lambda keys, st, p: (split(keys)[:, 0], *jax.vmap(opt.ask, (0, 0, None))(split(keys)[:, 1], st, p)))
-        self._tell = jax.jit(jax.vmap(lambda s, q, st, p, phi: opt.tell(s, q, st, p, phi)[0], (0, 0, 0, None, 0)))
+        self._tell = jax.jit(jax.vmap(lambda s, q, st, p, phi: opt.tell(None, s, q, st, p, phi)[0], (0, 0, 0, None, 0)))
         self._samples = None
 
     def mean(self) -> dict:
@@ -350,12 +354,11 @@ def at_budget(counts: np.ndarray, costs: np.ndarray, b: float) -> np.ndarray:
 
 
 def bench_task(task_name: str, args, log) -> dict:
-    from pi2jax.native_engine import use_engine
+    from pi2jax.engines import use_engine
     from pi2jax.tasks import make_task
 
     task = make_task(task_name)
-    if args.engine != "mjx":
-        task = use_engine(task, args.engine)
+    task = use_engine(task, args.engine)
     k = task.spec.n_rollouts
     budget = round(args.updates * k)
     max_budget = round(args.updates * args.budget_factor * k)

@@ -11,7 +11,7 @@ Methods (each simulates the K noisy roll-outs and the noiseless evaluation, K + 
   numpy-loop     the roll-outs only: the PD law in NumPy around MuJoCo's C mj_step, one Python call
                  per step, one roll-out after the other (a typical hand-written implementation)
   c-floor        the roll-outs only, in mujoco.rollout on all cores, the PD law folded into actuators
-                 (pi2jax.native_engine) and the controls precomputed: this machine's physics floor
+                 (pi2jax.engines.mujoco) and the controls precomputed: this machine's physics floor
 All four simulate the same roll-outs: those of one iteration from the same state (one update after the
 initial one, so elites are filled) with the same key, at every repetition. numpy-loop and c-floor get
 their plans (trajectories and gains) for free; pi2jax computes its own inside the iteration.
@@ -145,7 +145,7 @@ def pi2jax_method(task, engine: str, state=None, key=None):
     import jax
 
     from pi2jax import iteration as it
-    from pi2jax.native_engine import use_engine
+    from pi2jax.engines import use_engine
     from pi2jax.sharding import rollout_mesh
 
     task = use_engine(task, engine)
@@ -214,9 +214,9 @@ def numpy_loop_method(task, plans):
 
 
 def c_floor_method(task, plans):
-    from pi2jax.native_engine import NativeEngine, pd_actuator_model
+    from pi2jax.engines.mujoco import MuJoCo, pd_actuator_model
 
-    native = pd_actuator_model(NativeEngine(task.info.model_file, task.spec.wiring))
+    native = pd_actuator_model(MuJoCo(task.info.model_file, task.spec.wiring))
     k1, n, _ = plans.q_d.shape
     model = native.limit(np.asarray(task.hyper.tau_limit, float))
     controls = native.controls(plans)

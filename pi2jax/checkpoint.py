@@ -1,13 +1,15 @@
 """Checkpoints of a training run: what the next call of the iteration needs, written atomically.
 
-A checkpoint (``DIR/checkpoint.npz``, an uncompressed ``np.savez`` archive) holds the PI² state
-(theta, update count, elite roll-outs, and the exploration covariance of a "pi2-cma" run as
-``covariance_<group>``; checkpoints of the other methods, and those written before, have none), the PRNG key, the index of the next call, the failed-roll-out
-count and skip flag of the last update, the snapshots kept for the figures, the run's configuration
-(so that a resume with another task or setting is refused) and what the run ran on (JAX device
-count, x64, versions), in member ``meta`` (JSON). The history is not in it: it is the run's
-``history.csv``, appended as the run goes (:mod:`pi2jax.recorder`). Checkpoints written before
-that (their meta holds "rows") still load, with their rows.
+A checkpoint (``DIR/checkpoint.npz``, an uncompressed ``np.savez`` archive) holds the learner
+state (any pytree of arrays: theta, update count, elite roll-outs, best sample, the method's own
+state), each leaf a member named by its tree path (``theta_traj``, ``elite_samples_gain``,
+``method_state_covariance_traj``: the path's parts joined by ``_``, ``elites`` written ``elite``),
+with the paths themselves in the meta; the PRNG key, the index of the next call, the
+failed-roll-out count and skip flag of the last update, the snapshots kept for the figures, the
+run's configuration (so that a resume with another task or setting is refused) and what the run
+ran on (JAX device count, x64, versions), in member ``meta`` (JSON). The history is not in it: it
+is the run's ``history.csv``, appended as the run goes (:mod:`pi2jax.recorder`). Checkpoints
+written before that (their meta holds "rows") still load, with their rows.
 
 :func:`load` trusts nothing in the file: it checks the members' names, the dtypes, shapes and sizes
 their headers declare against their stored sizes (and against the shapes the caller expects) before
@@ -21,13 +23,16 @@ import re
 import zipfile
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from pi2jax import npy_entries, rundir
 
 FILE = "checkpoint.npz"
-FORMAT = 2  # meta "format"; a checkpoint without one is of the first format (its meta holds "rows")
-_ELITES = ("state_costs", "terminal_costs", "valid")  # stored as elite_<name>
+FORMAT = 3  # meta "format"; a checkpoint without one is of the first format (its meta holds "rows")
+_SHORT = {"elites": "elite"}  # path parts written shorter in member names
+_STATE_DTYPES = ("<f4", "<f8", "<i4", "<i8", "<u4", "|b1")  # what a state's leaves may be
+_MAY_BE_INF = "best_cost"  # a leaf of this name may be +inf (no roll-out seen yet)
 SNAPSHOT_FIELDS = ("q", "q_d", "kp", "sites", "qpos")
 REQUIRED_SNAPSHOT_FIELDS = ("q", "q_d", "kp", "sites")  # checkpoints before "qpos" lack it
 MAX_META_BYTES = 64 << 20  # the JSON meta (a checkpoint of the first format holds every history row)
@@ -45,11 +50,8 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed,
     (arrays), or a list of S of those; runtime: what the run ran on (JSON-able), checked on
     resume; rows: not stored (the history is the run's history.csv), accepted for older callers."""
     del rows
-    arrays = {f"theta_{g}": np.asarray(v) for g, v in state.theta.items()}
-    arrays |= {f"elite_samples_{g}": np.asarray(v) for g, v in state.elites.samples.items()}
-    arrays |= {f"elite_{name}": np.asarray(getattr(state.elites, name)) for name in _ELITES}
-    arrays |= {f"covariance_{g}": np.asarray(v) for g, v in (getattr(state, "covariance", None) or {}).items()}
-    arrays["update"] = np.asarray(state.update)
+    paths = state_paths(state)
+    arrays = {name: np.asarray(leaf) for name, leaf in zip(paths, jax.tree.leaves(state))}
     per_learner = isinstance(snapshots, list)
     for s, snaps in enumerate(snapshots if per_learner else [snapshots]):
         prefix = f"snap{s}_" if per_learner else "snap_"
@@ -57,11 +59,42 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed,
     updates = [sorted(int(u) for u in snaps) for snaps in (snapshots if per_learner else [snapshots])]
     meta = {"format": FORMAT, "config": config, "next_call": int(next_call), "n_failed": n_failed,
             "skipped": skipped, "snapshots": updates if per_learner else updates[0],
-            "per_learner": per_learner, "runtime": runtime}
+            "per_learner": per_learner, "runtime": runtime,
+            "state": [[name, list(parts), arrays[name].dtype.str] for name, parts in paths.items()]}
     path = Path(directory) / FILE
     with rundir.atomic_file(path) as f:  # a reader sees the old checkpoint or the new one, never half
         np.savez(f, key=np.asarray(key), meta=np.array(json.dumps(meta)), **arrays)
     return path
+
+
+def _part(key) -> str:
+    for attr in ("name", "key", "idx"):
+        if hasattr(key, attr):
+            return str(getattr(key, attr))
+    return str(key)
+
+
+def state_paths(state) -> dict[str, tuple[str, ...]]:
+    """{member name: the leaf's tree path as text parts}, in ``jax.tree.leaves`` order, of a state
+    pytree (NamedTuples, dicts, tuples of arrays; None leaves have no member). ValueError when a
+    part is not a plain name or two paths give one member name."""
+    out = {}
+    for path, _ in jax.tree_util.tree_flatten_with_path(state)[0]:
+        parts = tuple(_part(k) for k in path)
+        name = "_".join(_SHORT.get(p, p) for p in parts)
+        plain = all(p and p.isascii() and p.replace("_", "").isalnum() for p in parts)
+        if not plain or name in out:
+            raise ValueError(f"the state's leaf {jax.tree_util.keystr(path)} has no member name "
+                             "of its own in a checkpoint")
+        out[name] = parts
+    return out
+
+
+def restore(template, arrays: dict):
+    """The checkpoint's state (``load(...)["arrays"]``) as a pytree of ``template``'s type (e.g. a
+    fresh LearnerState of the same task and method), leaf by leaf by member name."""
+    names = list(state_paths(template))
+    return jax.tree.unflatten(jax.tree.structure(template), [arrays[n] for n in names])
 
 
 class _Archive:
@@ -177,24 +210,20 @@ def read_meta(directory) -> dict:
 
 
 def expected_members(state, key) -> dict:
-    """{member name: (shape, dtype)} of a checkpoint of ``state`` (a LearnerState of NumPy or JAX
-    arrays, or anything with their ``shape`` and ``dtype``) and ``key``: what :func:`load` checks a
-    checkpoint against."""
-    def spec(x):
-        return tuple(x.shape), np.dtype(x.dtype)
-
-    out = {f"theta_{g}": spec(v) for g, v in state.theta.items()}
-    out |= {f"elite_samples_{g}": spec(v) for g, v in state.elites.samples.items()}
-    out |= {f"elite_{name}": spec(getattr(state.elites, name)) for name in _ELITES}
-    out |= {f"covariance_{g}": spec(v) for g, v in (getattr(state, "covariance", None) or {}).items()}
-    return out | {"update": spec(state.update), "key": spec(key)}
+    """{member name: (shape, dtype)} of a checkpoint of ``state`` (a state pytree of NumPy or JAX
+    arrays, or of anything with their ``shape`` and ``dtype``) and ``key``: what :func:`load`
+    checks a checkpoint against."""
+    leaves = jax.tree.leaves(state)
+    out = {name: (tuple(x.shape), np.dtype(x.dtype)) for name, x in zip(state_paths(state), leaves)}
+    return out | {"key": (tuple(key.shape), np.dtype(key.dtype))}
 
 
 def load(directory: Path, expect: dict | None = None, snapshot_shapes: dict | None = None) -> dict:
     """Read ``directory/checkpoint.npz``: {"config", "next_call", "n_failed", "skipped",
-    "snapshots", "runtime", "key", "state": {"theta": {group: array}, "update": array, "elites":
-    {"samples": {group: array}, "state_costs", "terminal_costs", "valid": array}, "covariance":
-    {group: array} or None}}, and "rows" in a checkpoint of the first format.
+    "snapshots", "runtime", "key", "arrays": {member: array} the state's leaves (:func:`restore`
+    makes the state of them), "state": the same as nested dicts by tree path ({"theta": {group:
+    array}, "update": array, "elites": {...}, ...})}, and "rows" in a checkpoint of the first
+    format.
 
     expect: {member: (shape, dtype)} (:func:`expected_members`) that the state's and key's members
     must match exactly; snapshot_shapes: {field: shape, None for any length} that each snapshot's
@@ -216,12 +245,9 @@ def _load(archive: _Archive, expect, snapshot_shapes) -> dict:
     path, members = archive.path, archive.members
     meta = _meta(archive)
     per_learner = meta.pop("per_learner", False)
-    groups = sorted(k[len("theta_"):] for k in members if k.startswith("theta_"))
-    names = {f"theta_{g}" for g in groups} | {f"elite_samples_{g}" for g in groups}
-    names |= {f"elite_{name}" for name in _ELITES} | {"update", "key", "meta"}
-    has_covariance = any(k.startswith("covariance_") for k in members)
-    if has_covariance:  # a "pi2-cma" run's: one per group
-        names |= {f"covariance_{g}" for g in groups}
+    paths = _paths(meta, expect, path)
+    dtypes = {e[0]: np.dtype(e[2]) for e in meta.get("state", [])}  # as saved
+    names = set(paths) | {"key", "meta"}
     snaps = [(f"snap{s}_", ups) for s, ups in enumerate(meta["snapshots"])] if per_learner \
         else [("snap_", meta["snapshots"])]
     snap_members = {k for k in members if k.startswith("snap")}
@@ -231,15 +257,17 @@ def _load(archive: _Archive, expect, snapshot_shapes) -> dict:
                       and k[len(f"{prefix}{u}_"):] in SNAPSHOT_FIELDS]
             names |= set(fields) | {f"{prefix}{u}_{f}" for f in REQUIRED_SNAPSHOT_FIELDS}
     missing = sorted(names - set(members))
-    if not groups or missing:
+    if not paths or missing:
         raise ValueError(f"{path} lacks member {(missing or ['theta_*'])[0]}")
     extra = sorted(set(members) - names)
     if extra:
         raise ValueError(f"{path} has an unexpected member {extra[0]!r}")
-    kinds = {"update": "iu", "key": "u", "elite_valid": "b"}
     for name in names - {"meta"}:
         shape, dtype = members[name].shape, members[name].dtype
-        if dtype.kind not in kinds.get(name, "f"):
+        kinds = "u" if name == "key" else "fiub" if name in paths else "f"
+        if expect is not None and name in expect:
+            kinds = np.dtype(expect[name][1]).kind
+        if dtype.kind not in kinds or (name in dtypes and dtype != dtypes[name]):
             raise ValueError(f"{path}: member {name} has dtype {dtype}, which a checkpoint does "
                              "not hold")
         if expect is not None and name in expect and (shape, dtype) != tuple(expect[name]):
@@ -265,31 +293,66 @@ def _load(archive: _Archive, expect, snapshot_shapes) -> dict:
             raise ValueError(f"{path} lacks member {unknown[0]}; the checkpoint does not fit the "
                              "task as configured")
     data = {k: archive.read(k) for k in sorted(names - {"meta"})}
-    for g in groups:
-        if not np.all(np.isfinite(data[f"theta_{g}"])):
-            raise ValueError(f"{path} holds non-finite parameters (theta_{g}); it cannot be resumed")
-    for g in groups if has_covariance else ():
-        if not np.all(np.isfinite(data[f"covariance_{g}"])):
-            raise ValueError(f"{path} holds a non-finite covariance (covariance_{g}); it cannot be resumed")
-    valid = data["elite_valid"]
-    for name in (*(f"elite_samples_{g}" for g in groups), "elite_state_costs", "elite_terminal_costs"):
-        x = data[name]
-        if x.shape[:valid.ndim] != valid.shape:
-            raise ValueError(f"{path}: member {name} has shape {list(x.shape)}, which does not "
-                             f"fit elite_valid {list(valid.shape)}")
-        if not np.all(np.isfinite(x[valid])):
-            raise ValueError(f"{path} holds non-finite values in {name} of a valid elite; it "
-                             "cannot be resumed")
-    elites = {"samples": {g: data[f"elite_samples_{g}"] for g in groups}}
-    elites |= {name: data[f"elite_{name}"] for name in _ELITES}
-    state = {"theta": {g: data[f"theta_{g}"] for g in groups}, "update": data["update"], "elites": elites,
-             "covariance": {g: data[f"covariance_{g}"] for g in groups} if has_covariance else None}
+    _check_values(data, paths, path)
+    state_arrays = {name: data[name] for name in paths}
     snapshots = [{u: _snapshot(data, f"{prefix}{u}_") for u in ups} for prefix, ups in snaps]
     meta.setdefault("skipped", [0] * len(meta["n_failed"]) if isinstance(meta["n_failed"], list) else 0)
     meta.setdefault("runtime", None)
     meta.pop("format", None)
+    meta.pop("state", None)
     return {**meta, "snapshots": snapshots if per_learner else snapshots[0], "key": data["key"],
-            "state": state}
+            "arrays": state_arrays, "state": _nested(state_arrays, paths)}
+
+
+def _paths(meta: dict, expect, path) -> dict:
+    """{member: path parts} of the checkpoint's state: from its meta, or (a checkpoint before
+    the meta kept them) from the members ``expect`` names."""
+    if "state" in meta:
+        entries = meta["state"]
+        ok = isinstance(entries, list) and all(
+            isinstance(e, list) and len(e) == 3 and isinstance(e[0], str) and isinstance(e[1], list)
+            and e[1] and all(isinstance(p, str) for p in e[1]) and e[2] in _STATE_DTYPES
+            for e in entries)
+        if not ok or len({e[0] for e in entries}) != len(entries):
+            raise ValueError(f"{path}: field 'state' is not what a checkpoint holds")
+        return {e[0]: tuple(e[1]) for e in entries}
+    if expect is None:
+        raise ValueError(f"{path} does not list the members of its state (an earlier format); "
+                         "resume the run to read it")
+    return {name: (name,) for name in expect if name != "key"}
+
+
+def _check_values(data: dict, paths: dict, path) -> None:
+    """Refuse non-finite state values: every float member must be finite, but for the elite slots
+    not filled (``elite_valid`` False) and a best cost of +inf (no roll-out seen yet)."""
+    valid = data.get("elite_valid")
+    for name, parts in paths.items():
+        x = data[name]
+        if x.dtype.kind != "f":
+            continue
+        if parts[0] == "elites" and valid is not None:
+            if x.shape[:valid.ndim] != valid.shape:
+                raise ValueError(f"{path}: member {name} has shape {list(x.shape)}, which does not "
+                                 f"fit elite_valid {list(valid.shape)}")
+            if not np.all(np.isfinite(x[valid.astype(bool)])):
+                raise ValueError(f"{path} holds non-finite values in {name} of a valid elite; it "
+                                 "cannot be resumed")
+            continue
+        allowed = (x == np.inf) if parts[-1] == _MAY_BE_INF else False
+        if not np.all(np.isfinite(x) | allowed):
+            what = "parameters" if parts[0] == "theta" else "values"
+            raise ValueError(f"{path} holds non-finite {what} ({name}); it cannot be resumed")
+
+
+def _nested(arrays: dict, paths: dict) -> dict:
+    """The state's arrays as nested dicts by path part."""
+    out: dict = {}
+    for name, parts in paths.items():
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = arrays[name]
+    return out
 
 
 def _snapshot(data: dict, prefix: str) -> dict:

@@ -32,6 +32,18 @@ def bounded_int(minimum: int, maximum: int | None = None):
     return parse
 
 
+def registered(registry):
+    """An argparse type: a name of ``registry`` (:class:`pi2jax.registry.Registry`) or a
+    ``module.path:Class``, checked without importing anything."""
+
+    def parse(text):
+        if not registry.knows(text):
+            raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {registry.choices()})")
+        return text
+
+    return parse
+
+
 def error(prog: str, message: str) -> int:
     """Print ``prog: error: message`` on stderr, on one line (a message's first); returns 2."""
     lines = str(message).strip().splitlines()

@@ -194,6 +194,9 @@ def minimum_jerk(q0, goal, n_steps: int, dt: float, duration: float | None = Non
     q0, goal: (D,). Returns a Trajectory of (N, D) NumPy arrays (float64; a demonstration, host-side).
     """
     q0, goal = np.asarray(q0, float), np.asarray(goal, float)
+    if q0.ndim != 1 or q0.shape != goal.shape:
+        raise ValueError(f"minimum_jerk: q0 and goal must be (D,) of one length, got shapes "
+                         f"{q0.shape} and {goal.shape}")
     T = n_steps * dt if duration is None else duration
     u = np.clip(np.arange(n_steps) * dt / T, 0.0, 1.0)[:, None]
     span = (goal - q0)[None, :]

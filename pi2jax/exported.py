@@ -58,6 +58,8 @@ def _describe(value) -> str:
         except (TypeError, OSError):
             source = b""
         return f"{value.__module__}:{value.__qualname__}:{hashlib.sha256(source).hexdigest()}"
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):  # a method, an engine
+        return f"{_describe(type(value))}:{value!r}"  # its class's source, which may be a user's
     return repr(value)
 
 
@@ -101,25 +103,39 @@ def _static_fields(obj, h, depth: int = 0) -> None:
         h.update(repr(obj).encode())
 
 
-_registered = False
+_registered: set = set()
 
 
-def _register_types() -> None:
-    """Let ``jax.export`` serialise the iteration's NamedTuples (once per process, when first needed)."""
-    global _registered
-    if _registered:
-        return
-    from pi2jax import iteration, pi2, rollout
+def _register_types(*trees) -> None:
+    """Let ``jax.export`` serialise the NamedTuples of an exported function's arguments and results:
+    the NamedTuple classes in ``trees``, and those of the NamedTuple instances in them (the learner
+    state, with its method's state), each once per process."""
+    classes = set()
 
-    for cls in (iteration.LearnerState, pi2.Elites, iteration.Metrics, iteration.Evaluation, rollout.Plan, rollout.Record):
+    def walk(x):
+        if isinstance(x, type) and issubclass(x, tuple) and hasattr(x, "_fields"):
+            classes.add(x)
+        elif isinstance(x, tuple):
+            if hasattr(x, "_fields"):
+                classes.add(type(x))
+            for item in x:
+                walk(item)
+        elif isinstance(x, dict):
+            for item in x.values():
+                walk(item)
+
+    walk(trees)
+    for cls in classes - _registered:
         with contextlib.suppress(ValueError):  # already registered
-            jax.export.register_namedtuple_serialization(cls, serialized_name=f"pi2jax.{cls.__name__}")
-    _registered = True
+            name = f"{cls.__module__}.{cls.__qualname__}"
+            jax.export.register_namedtuple_serialization(cls, serialized_name=name)
+        _registered.add(cls)
 
 
-def load(directory: os.PathLike, key: str):
-    """The ``jax.export.Exported`` stored under ``key``, or None (missing or unreadable: rebuilt)."""
-    _register_types()
+def load(directory: os.PathLike, key: str, example=()):
+    """The ``jax.export.Exported`` stored under ``key``, or None (missing or unreadable: rebuilt).
+    example: the arguments it was exported for, and its results' NamedTuple classes (registered)."""
+    _register_types(example)
     path = Path(directory) / f"{key}.exported"
     try:
         return jax.export.deserialize(bytearray(path.read_bytes()))
@@ -127,10 +143,11 @@ def load(directory: os.PathLike, key: str):
         return None
 
 
-def store(directory: os.PathLike, key: str, exported) -> bool:
+def store(directory: os.PathLike, key: str, exported, example=()) -> bool:
     """Write ``exported`` under ``key`` atomically (a unique temporary file, then a rename). Returns
-    False, having written nothing, when the directory cannot be written: the cache is an optimisation."""
-    _register_types()
+    False, having written nothing, when the directory cannot be written: the cache is an optimisation.
+    example: the arguments it was exported for, and its results' NamedTuple classes (registered)."""
+    _register_types(example)
     directory = Path(directory)
     try:
         directory.mkdir(parents=True, exist_ok=True)

@@ -17,32 +17,17 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
-from pi2jax import dmp, exported, gains
+from pi2jax import exported
 from pi2jax._runtime import jit as _jit
-from pi2jax.native_engine import native_rollout
-from pi2jax.pi2 import Elites, covariance_root, no_elites, update_with_elites
-from pi2jax.rollout import Plan, Record, rollout
-from pi2jax.sharding import shard_rollouts
-from pi2jax.task import GROUPS, Task, start_angles
+from pi2jax.optimizer import LearnerState, for_task
+from pi2jax.plans import plan, policy_basis
+from pi2jax.rollout import Plan, Record
+from pi2jax.task import GROUPS, Task
 
-
-class LearnerState(NamedTuple):
-    """The whole learner state (a pytree; checkpoint it as is).
-
-    theta: {"traj": (D, B), "gain": (D, B_K)} current policy parameters.
-    update: () int32, updates done so far (n in gamma^n).
-    elites: :class:`pi2jax.pi2.Elites`, the E reused roll-outs: samples {group: (E, D, B)}, or
-      (E, N, D, B) with per-step noise; state costs (E, N); terminal costs (E,); valid (E,).
-    covariance: {"traj": (D, B, B), "gain": (D, B_K, B_K)} the exploration covariance per DOF of the
-      task's method "pi2-cma" (sigma2 I at :func:`init`); None for "pi2" and "pibb".
-    """
-
-    theta: dict
-    update: jax.Array
-    elites: Elites
-    covariance: dict | None = None
+__all__ = ["CompiledIteration", "Evaluation", "LearnerState", "Metrics", "evaluate", "init",
+           "init_seeds", "iteration", "jit_evaluate", "jit_iteration", "plan", "policy_basis",
+           "roll_out", "rollout_samples", "seed_keys"]
 
 
 class Evaluation(NamedTuple):
@@ -72,50 +57,36 @@ class Metrics(NamedTuple):
     evaluation: Evaluation
 
 
-def _sample_shape(task: Task, n: int, group: str) -> tuple[int, ...]:
-    spec = task.spec
-    b = spec.dmp.n_basis if group == "traj" else spec.n_basis_gain
-    per_step = (spec.dmp.n_steps,) if spec.noise_per_step else ()
-    return (n, *per_step, spec.dmp.n_dofs, b)
-
-
 def init(task: Task) -> LearnerState:
-    """Initial learner state: theta0, no elites yet; with "pi2-cma" the covariance sigma2 I per DOF."""
-    shapes = {g: _sample_shape(task, 1, g)[1:] for g in GROUPS}
-    dtype = task.theta0["traj"].dtype
-    elites = no_elites(shapes, task.spec.n_elite, task.spec.dmp.n_steps, dtype)
-    covariance = None
-    if task.spec.method == "pi2-cma":
-        covariance = {g: jnp.broadcast_to(jnp.asarray(task.hyper.sigma2[g], dtype) * jnp.eye(th.shape[-1], dtype=dtype),
-                                          (*th.shape, th.shape[-1])) for g, th in task.theta0.items()}
-    return LearnerState(theta=dict(task.theta0), update=jnp.zeros((), jnp.int32), elites=elites, covariance=covariance)
+    """Initial learner state: theta0, no elites yet, the method's initial state (PI²-CMA: the
+    covariance sigma2 I per DOF): ``init`` of :func:`pi2jax.optimizer.for_task`."""
+    opt, params = for_task(task)
+    return opt.init(None, task.theta0, params)
 
 
-def _gain_basis(task: Task) -> dmp.Basis:
-    """The gain schedule's basis (Eq. 22) on the task's control grid, sharing the DMP's phase s."""
+def _check_params(task: Task, params: dict) -> None:
+    """ValueError (one line) unless params is {"traj": ([N,] D, B), "gain": ([N,] D, B_K)}."""
     spec = task.spec
-    return dmp.basis(spec.n_basis_gain, spec.dmp.n_steps, spec.dmp.dt, spec.dmp.alpha_s)
-
-
-def plan(task: Task, params: dict) -> Plan:
-    """Desired trajectory (Eq. 14) and gain schedule (Eqs. 20-22) of one parameter sample.
-
-    params: {"traj": (D, B) or (N, D, B), "gain": (D, B_K) or (N, D, B_K)}."""
-    spec, hp = task.spec, task.hyper
-    traj = dmp.integrate(spec.dmp, params["traj"], start_angles(task), hp.goal)
-    kp = gains.gain_schedule(_gain_basis(task).psi, params["gain"], hp.k_min, hp.k_max)
-    return Plan(traj.q, traj.qd, kp, gains.damping(kp, hp.xi))
+    d, n = spec.dmp.n_dofs, spec.dmp.n_steps
+    want = {"traj": (d, spec.dmp.n_basis), "gain": (d, spec.n_basis_gain)}
+    if not isinstance(params, dict) or set(params) != set(want):
+        got = sorted(params) if isinstance(params, dict) else type(params).__name__
+        raise ValueError(f"task {task.info.name}: parameters must be a dict with keys "
+                         f"'traj' and 'gain', got {got}")
+    for g, shape in want.items():
+        if jnp.shape(params[g]) not in (shape, (n, *shape)):
+            raise ValueError(f"task {task.info.name}: parameters[{g!r}] must be {shape} (or "
+                             f"{(n, *shape)} per time step), got {jnp.shape(params[g])}")
 
 
 def roll_out(task: Task, params: dict):
-    """One roll-out of one parameter sample: plan, physics, costs.
+    """One roll-out of one parameter sample: plan, physics (the task's engine), costs.
 
-    Returns (plan, record, step_costs {name: (N,)}, terminal_costs {name: ()})."""
+    params: {"traj": ([N,] D, B), "gain": ([N,] D, B_K)}. Returns (plan, record,
+    step_costs {name: (N,)}, terminal_costs {name: ()})."""
+    _check_params(task, params)
     p = plan(task, params)
-    if task.spec.engine == "mjx":
-        record = rollout(task.model, task.data, p, task.spec.wiring, task.hyper.tau_limit)
-    else:
-        record = native_rollout(task.spec.engine, task.data, p, task.hyper.tau_limit)
+    record = task.spec.engine.roll_out(task, p)
     step, terminal = task.spec.cost_fn(record, p, task.hyper.cost, task.spec.dmp.dt)
     return p, record, step, terminal
 
@@ -141,102 +112,62 @@ def evaluate(task: Task, theta: dict) -> Evaluation:
     return _evaluation(*roll_out(task, theta))
 
 
-def decayed_variance(sigma2, gamma: jax.Array, update: jax.Array):
-    """sigma^2 gamma^n (Table 1), leaf by leaf of ``sigma2``. optax schedules need a Python decay
-    rate; gamma is an array here so that sweeping it does not recompile."""
-    return jax.tree.map(lambda s2: s2 * gamma ** update.astype(gamma.dtype), sigma2)
-
-
-def noise_variance(task: Task, update: jax.Array, covariance: dict | None = None) -> dict:
-    """sigma^2 gamma^n per group (Table 1) of the task's numbers: {group: ()}; given a "pi2-cma"
-    covariance {group: (D, B, B)}, the mean of its diagonal instead."""
-    if covariance is not None:
-        return {g: jnp.mean(jnp.diagonal(c, axis1=-2, axis2=-1)) for g, c in covariance.items()}
-    return decayed_variance(task.hyper.sigma2, task.hyper.gamma, update)
-
-
-def variance_floor(task: Task, update: jax.Array) -> dict:
-    """rho sigma^2 gamma^(n+1) per group: the lower bound on the eigenvalues of the covariance that
-    update n + 1 ("pi2-cma") adapts for the next: {group: ()}."""
-    return jax.tree.map(lambda s2: task.hyper.variance_floor * s2, decayed_variance(task.hyper.sigma2, task.hyper.gamma, update + 1))
-
-
-def policy_basis(task: Task) -> tuple[dict, dict]:
-    """The policy's basis g_t (for the projection M) and kernels w_{j,t} (for the time average) per group:
-    ({"traj": (N, B), "gain": (N, B_K)}, the same shapes). The DMP's forcing basis (Eq. 17) and the gain
-    schedule's normalised basis (Eq. 22) on the control grid."""
-    spec = task.spec
-    b_gain = _gain_basis(task)
-    basis = {"traj": jnp.asarray(dmp.forcing_basis(spec.dmp)), "gain": jnp.asarray(b_gain.psi)}
-    activations = {"traj": jnp.asarray(dmp.dmp_basis(spec.dmp).w), "gain": jnp.asarray(b_gain.w)}
-    return basis, activations
-
-
-def rollout_samples(task: Task, state: LearnerState, key: jax.Array, variance: dict | None = None) -> dict:
-    """The parameters :func:`iteration` simulates for this key: K noisy samples theta + eps,
-    eps ~ N(0, sigma^2 gamma^n) per group (with "pi2-cma": eps ~ N(0, Sigma) per DOF, Sigma =
-    ``state.covariance``), and theta itself as row K + 1 (the evaluation).
-    variance: {group: ()}, default :func:`noise_variance` of ``state`` (not used with "pi2-cma").
+def rollout_samples(task: Task, state: LearnerState, key: jax.Array) -> dict:
+    """The parameters :func:`iteration` simulates for this key: the K samples theta + eps of the
+    task's method (``ask``), and theta itself as row K + 1 (the evaluation).
     Returns {group: (K + 1, [N,] D, B)}."""
-    variance = noise_variance(task, state.update) if variance is None else variance
-    keys = dict(zip(GROUPS, jax.random.split(key, len(GROUPS))))
-    rows = {}
-    for g in GROUPS:
-        z = jax.random.normal(keys[g], _sample_shape(task, task.spec.n_rollouts, g), state.theta[g].dtype)
-        if task.spec.method == "pi2-cma":
-            eps = jnp.matmul(covariance_root(state.covariance[g]).astype(z.dtype), z[..., None])[..., 0]
-        else:
-            eps = jnp.sqrt(variance[g]) * z
-        theta = jnp.broadcast_to(state.theta[g], eps.shape[1:])[None]
-        rows[g] = jnp.concatenate([state.theta[g] + eps, theta])
-    return rows
+    opt, params = for_task(task)
+    samples, _ = opt.ask(key, state, params)
+    return _with_theta(samples, state.theta)
+
+
+def _with_theta(samples: dict, theta: dict) -> dict:
+    """The K samples {group: (K, [N,] D, B)} and theta as row K + 1."""
+    return {g: jnp.concatenate([samples[g], jnp.broadcast_to(theta[g], samples[g].shape[1:])[None]])
+            for g in GROUPS}
 
 
 def iteration(task: Task, state: LearnerState, key: jax.Array, mesh: jax.sharding.Mesh | None = None
               ) -> tuple[LearnerState, Metrics]:
-    """One PI² update (Table 1) with elite reuse and one evaluation roll-out. Pure; jit it. The
-    update is the task's ``spec.method`` ("pi2", "pibb" or "pi2-cma", :func:`pi2jax.task.with_method`).
+    """One update (Table 1) with elite reuse and one evaluation roll-out: the task's optimizer's
+    ``ask`` (:func:`pi2jax.optimizer.for_task`: the task's ``spec.method``), the roll-outs in the
+    task's engine, ``tell``. Pure; jit it.
 
-    mesh: a 1-D device mesh (:func:`pi2jax.sharding.rollout_mesh`) to split the K new roll-outs
-    over, e.g. the CPU's cores as JAX devices; None runs them as one vmap on one device. Static.
-    The state returned has the dtypes of ``state`` (also with ``jax_enable_x64``)."""
+    mesh: a 1-D device mesh (:func:`pi2jax.sharding.rollout_mesh`) to split the roll-outs over,
+    e.g. the CPU's cores as JAX devices, where the engine shards; None runs them as one vmap on one
+    device. Static. The state returned has the dtypes of ``state`` (also with ``jax_enable_x64``)."""
     spec = task.spec
     n_new = spec.n_rollouts
-    variance = noise_variance(task, state.update, state.covariance)
+    opt, params = for_task(task)
+    variance = opt.exploration(state, params)
     # The K noisy roll-outs and, as row K + 1, the noiseless one of theta: one batch, one physics scan.
-    rows = rollout_samples(task, state, key, variance)
-    batch = jax.vmap(roll_out, in_axes=(None, 0))
-    if mesh is not None and task.spec.engine == "mjx":  # the native engine threads by itself
-        batch = shard_rollouts(batch, mesh)
-    plans, records, step_all, terminal_all = batch(task, rows)
+    samples, _ = opt.ask(key, state, params)
+    rows = _with_theta(samples, state.theta)
+    plans, records, step_all, terminal_all = spec.engine.batched(roll_out, mesh)(task, rows)
     step = {k: v[:n_new] for k, v in step_all.items()}
     terminal = {k: v[:n_new] for k, v in terminal_all.items()}
     last = lambda tree: jax.tree.map(lambda x: x[n_new], tree)  # noqa: E731
     evaluation = _evaluation(last(plans), last(records), last(step_all), last(terminal_all))
     q_new, phi_new = _totals(step, terminal, spec.dmp.n_steps)
 
-    # New roll-outs first, then the elites of the previous update.
-    basis, activations = policy_basis(task)
-    cma = {} if spec.method != "pi2-cma" else dict(covariance=state.covariance, min_variance=variance_floor(task, state.update))
-    out = update_with_elites(state.theta, {g: rows[g][:n_new] for g in GROUPS}, q_new, phi_new, state.elites,
-                             basis, activations, task.hyper.control_weight, task.hyper.h, method=spec.method, **cma)
-    theta = optax.apply_updates(state.theta, out.delta)
+    new_state, told = opt.tell(key, samples, q_new, state, params, phi_new)
     if spec.bound_gain_weights:
         # Footnote 3 bounds the gains, which gain_schedule does for every roll-out. Optionally bound
         # the weights as well (the basis is normalised, so weights in [K_min, K_max] give gains in it):
         # weights below K_min sit where the cost is flat and drift; bounded ones cannot.
         hp = task.hyper
-        theta = {**theta, "gain": jnp.clip(theta["gain"], hp.k_min[:, None], hp.k_max[:, None])}
-    new_state = LearnerState(theta=theta, update=state.update + 1, elites=out.elites, covariance=out.covariance)
+        theta = new_state.theta
+        new_state = new_state._replace(
+            theta={**theta, "gain": jnp.clip(theta["gain"], hp.k_min[:, None], hp.k_max[:, None])})
     # The state keeps its dtypes (a lax.scan carry must; a compiled step is called again with what it
     # returned): with jax_enable_x64 the costs come out float64, the elites' stored costs are theta's.
     new_state = jax.tree.map(lambda new, old: new.astype(old.dtype), new_state, state)
     metrics = Metrics(
         cost=evaluation.cost,
         components=evaluation.components,
-        rollout_costs=jnp.where(out.valid, out.info.cost_to_go[:, 0], jnp.nan),
-        n_failed=jnp.sum(~out.finite[:n_new]).astype(jnp.int32),
-        skipped=~jnp.any(out.valid),
+        rollout_costs=jnp.where(told.valid, told.cost_to_go[:, 0], jnp.nan),
+        n_failed=jnp.sum(~told.finite[:n_new]).astype(jnp.int32),
+        skipped=~jnp.any(told.valid),
         noise_variance=variance,
         evaluation=evaluation,
     )
@@ -280,9 +211,8 @@ class CompiledIteration:
             step = functools.partial(iteration, mesh=mesh)
             example = init(task), jax.random.PRNGKey(0) if key is None else key
         else:
-            batch = jax.vmap(lambda task, learner: iteration(task, *learner), in_axes=(None, 0))
-            if mesh is not None:
-                batch = shard_rollouts(batch, mesh)  # the learners, not their roll-outs, split over devices
+            # the learners, not their roll-outs, split over the devices where the engine shards
+            batch = task.spec.engine.batched(lambda task, learner: iteration(task, *learner), mesh)
 
             def step(task, state, key):
                 return batch(task, (state, key))
@@ -308,14 +238,15 @@ class CompiledIteration:
         t0 = time.perf_counter()
         args = (self._leaves, *self._place(example))
         self._jit, self.from_export = _jit(run, **shardings), False
-        if export_dir is not None and task.spec.engine == "mjx":
+        if export_dir is not None and task.spec.engine.exports:
             devices = tuple(str(d) for d in (mesh.devices.flat if mesh is not None else jax.devices()[:1]))
             key_ = exported.fingerprint(task, example, devices, label=f"iteration, seeds={n_seeds}")
-            lowered = exported.load(export_dir, key_)
+            types = (example, Metrics, Evaluation, Plan, Record)  # what jax.export must serialise
+            lowered = exported.load(export_dir, key_, types)
             self.from_export = lowered is not None
             if lowered is None:
                 lowered = jax.export.export(self._jit)(*args)
-                exported.store(export_dir, key_, lowered)
+                exported.store(export_dir, key_, lowered, types)
             self._jit = _jit(lowered.call, **shardings)  # the same program on a hit and on a miss
         self._jit.lower(*args).compile()  # the jit's first call reuses it
         self.compile_s = time.perf_counter() - t0

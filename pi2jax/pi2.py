@@ -11,20 +11,17 @@ Conventions (all arrays, all pure functions, jit/vmap-safe):
 - a roll-out that is not ``valid`` or whose cost-to-go is NaN/inf at any step gets probability 0
   at every step and is counted in ``n_excluded``; it never enters a mean.
 
-:func:`update_with_elites` adds the reuse of the best roll-outs of the previous update (Table 1's
-"elites"); it is the one core that both the learner of :mod:`pi2jax.iteration` and the user-facing
-optimizer of :mod:`pi2jax.optimizer` call. Its static ``method`` picks the update (:data:`METHODS`):
+The update methods built on these functions (PI², PI^BB, PI²-CMA), elite reuse and the
+exclusion of roll-outs with non-finite costs are :mod:`pi2jax.methods`: one file per method.
+Here are the equations:
 
-- ``"pi2"``: Table 1 (:func:`pi2_update`), per-step cost-to-go, projection M, time average;
-- ``"pibb"``: PI^BB (Stulp and Sigaud 2012, "Policy improvement methods: between black-box
-  optimization and episodic reinforcement learning"): one probability per roll-out from its total
-  cost J_k, theta += sum_k P_k eps_k (:func:`pibb_update`); noise constant over the roll-out;
-- ``"pi2-cma"``: PI²-CMA (Stulp and Sigaud, ICML 2012): the PI² mean update, and the exploration
-  covariance of every DOF adapted from the same probabilities, Sigma_i = sum_k P_{i,k} eps eps^T,
-  averaged over time with weights (N - i), its eigenvalues bounded below (:func:`covariance_update`).
-
-Elite reuse, the exclusion of roll-outs with non-finite costs and the probabilities
-(:func:`probabilities`, h = 10 in the paper) are the same in all three.
+- Table 1 (:func:`pi2_update`): per-step cost-to-go, projection M, time average;
+- PI^BB (Stulp and Sigaud 2012, "Policy improvement methods: between black-box optimization and
+  episodic reinforcement learning"): one probability per roll-out from its total cost J_k,
+  theta += sum_k P_k eps_k (:func:`pibb_update`); noise constant over the roll-out;
+- PI²-CMA (Stulp and Sigaud, ICML 2012): the exploration covariance of every DOF adapted from
+  PI²'s probabilities, Sigma_i = sum_k P_{i,k} eps eps^T, averaged over time with weights (N - i),
+  its eigenvalues bounded below (:func:`covariance_update`).
 """
 
 from __future__ import annotations
@@ -33,15 +30,6 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-
-from pi2jax.names import METHODS  # the updates of :func:`update_with_elites`
-
-
-def check_method(method) -> str:
-    """``method`` if it is one of :data:`METHODS`; ValueError (one line) otherwise."""
-    if not isinstance(method, str) or method not in METHODS:
-        raise ValueError(f"unknown optimizer method {method!r}; choose one of {', '.join(METHODS)}")
-    return method
 
 
 class UpdateInfo(NamedTuple):
@@ -57,44 +45,6 @@ class UpdateInfo(NamedTuple):
     probabilities: jax.Array
     cost_to_go: jax.Array
     n_excluded: jax.Array
-
-
-class Elites(NamedTuple):
-    """The E best roll-outs of the previous update, reused in the next (elite reuse, Table 1).
-
-    samples: {group: (E, [N,] D, B)} their parameters theta + eps, absolute, so that their noise is
-    re-expressed against the new theta; state_costs: (E, N); terminal_costs: (E,);
-    valid: (E,) bool, False for a slot not filled yet.
-    """
-
-    samples: dict
-    state_costs: jax.Array
-    terminal_costs: jax.Array
-    valid: jax.Array
-
-
-def no_elites(sample_shapes: dict, n_elite: int, n_steps: int, dtype=jnp.float32) -> Elites:
-    """E empty elite slots. sample_shapes: {group: the shape of one sample, e.g. (D, B)}."""
-    return Elites(
-        samples={g: jnp.zeros((n_elite, *shape), dtype) for g, shape in sample_shapes.items()},
-        state_costs=jnp.zeros((n_elite, n_steps), dtype),
-        terminal_costs=jnp.zeros((n_elite,), dtype),
-        valid=jnp.zeros((n_elite,), bool),
-    )
-
-
-class EliteUpdate(NamedTuple):
-    """Output of :func:`update_with_elites`. delta: {group: (D, B)}; elites: the new :class:`Elites`;
-    info: the :class:`UpdateInfo` over the K + E roll-outs (new first); valid: (K + E,) bool, the
-    roll-outs that were weighted; finite: (K + E,) bool, those with finite costs;
-    covariance: {group: (D, B, B)} the adapted exploration covariance ("pi2-cma"), else None."""
-
-    delta: dict
-    elites: Elites
-    info: UpdateInfo
-    valid: jax.Array
-    finite: jax.Array
-    covariance: dict | None = None
 
 
 def noise_coefficients(basis: jax.Array, eps: jax.Array) -> jax.Array:
@@ -280,43 +230,3 @@ def covariance_update(P: jax.Array, eps: jax.Array, previous: jax.Array, min_var
         sigma = jnp.einsum("n,kn,kndb,kndc->dbc", time_weight, P, e, e)
     sigma = bound_eigenvalues(sigma, min_variance)
     return jnp.where(jnp.any(used), sigma, previous)
-
-
-def update_with_elites(theta, samples, state_costs, terminal_costs, elites: Elites, basis, activations,
-                       control_weight, h, *, method: str = "pi2", covariance=None, min_variance=None) -> EliteUpdate:
-    """The update (``method``, :data:`METHODS`) over K new roll-outs and the E elites of the previous
-    update, and the new elites.
-
-    theta: {group: (D, B)}; samples: {group: (K, [N,] D, B)} theta + eps of the new roll-outs;
-    state_costs: (K, N); terminal_costs: (K,); elites: :class:`Elites` (E may be 0);
-    basis, activations: {group: (N, B)}; control_weight: {group: ()}; h: ().
-    method (static): "pi2" (:func:`pi2_update`), "pibb" (:func:`pibb_update`; samples without the N
-    axis) or "pi2-cma" (the PI² update and :func:`covariance_update`, which needs covariance:
-    {group: (D, B, B)} the covariance the new roll-outs were sampled with, and min_variance:
-    {group: ()} the lower bound of the new one's eigenvalues).
-    A roll-out with a NaN or inf cost, or an elite slot not yet filled, gets probability 0. The new
-    elites are the E best of the K + E by S(tau_0) (J_k for "pibb"); those not valid rank last.
-    """
-    check_method(method)
-    n_elite = elites.state_costs.shape[0]
-    all_samples = jax.tree.map(lambda new, old: jnp.concatenate([new, old]), samples, elites.samples)
-    q = jnp.concatenate([state_costs, elites.state_costs])
-    phi = jnp.concatenate([terminal_costs, elites.terminal_costs])
-    finite = jnp.all(jnp.isfinite(q), axis=1) & jnp.isfinite(phi)
-    valid = finite & jnp.concatenate([jnp.ones(state_costs.shape[:1], bool), elites.valid])
-    eps = jax.tree.map(lambda x, th: x - th, all_samples, theta)
-    q_used, phi_used = jnp.where(valid[:, None], q, 0.0), jnp.where(valid, phi, 0.0)
-    if method == "pibb":
-        info = pibb_update(theta, eps, q_used, phi_used, control_weight, h, valid)
-    else:
-        info = pi2_update(theta, eps, basis, activations, q_used, phi_used, control_weight, h, valid)
-    new_covariance = None
-    if method == "pi2-cma":
-        if covariance is None or min_variance is None:
-            raise ValueError("update_with_elites: method 'pi2-cma' needs covariance and min_variance")
-        new_covariance = {g: covariance_update(info.probabilities, eps[g], covariance[g], min_variance[g])
-                          for g in eps}
-    total = jnp.where(valid, info.cost_to_go[:, 0], jnp.inf)
-    _, best = jax.lax.top_k(-total, n_elite)
-    kept = Elites(jax.tree.map(lambda x: x[best], all_samples), q[best], phi[best], valid[best])
-    return EliteUpdate(info.delta, kept, info, valid, finite, new_covariance)

@@ -18,12 +18,16 @@ learning_curve_seeds  the learning curve of S learners: median and interquartile
 trajectories        Figures 4, 12: joint angles and gain schedules, per joint one angle
                     panel above one gain panel.
 gain_schedules      Figures 7, 10, 12: gain schedules only, one panel per joint.
-object_angle        Figures 9, 11: the lever's or the door's angle against time.
+object_angle        Figures 9, 11: an object's angle (the lever's, the door's) against time.
 end_effector_paths  Figure 6: end-effector path projected on the x-y, x-z and y-z planes.
 throughput          benchmarks/throughput.py: roll-out steps/s against K per method, log-log,
                     one panel per task.
 write_run_figures   a training run's figures (python -m pi2jax.train), S >= 1 learners, from
-                    its history rows and snapshots; write_figures: one learner's.
+                    its history rows and snapshots; write_figures: one learner's. They return
+                    {path: figure}. Which figures a task gets is ``TaskInfo.figures``; what they
+                    show of the task (via-points, an object's angle, the success term) is what
+                    ``TaskInfo.display`` declares (:mod:`pi2jax.display`): this module knows no
+                    task, cost key or component name.
 
 Line styles follow the paper: ``"thin"`` (initial policy), ``"dashed"`` (intermediate
 update) and ``"thick"`` (final policy). The thick line is drawn lowest and in colour, the
@@ -47,6 +51,8 @@ import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+
+from pi2jax.display import ObjectAngle, SuccessTerm, ViaPoints
 
 __all__ = [
     "STYLES",
@@ -790,20 +796,23 @@ def end_effector_paths(snapshots_xyz: Sequence[tuple[str, np.ndarray, str]],
             ``"thin"``/``"dashed"``/``"thick"``. The start of each path is marked by a
             small square.
         path: output PNG file.
-        via_point: optional (3,) task-space via-point [m], drawn as a yellow circle.
+        via_point: optional (3,) task-space via-point [m], or (V, 3) several, drawn as yellow
+            circles.
         title: optional figure title.
 
     Returns:
         The saved and closed figure.
 
     Raises:
-        ValueError: if an entry is not (label, (N, 3) array, style) or via_point is not (3,).
+        ValueError: if an entry is not (label, (N, 3) array, style) or via_point is not (3,)
+            or (V, 3).
     """
     entries = _xyz_entries(snapshots_xyz)
     if via_point is not None:
         via_point = np.asarray(via_point, dtype=float)
-        if via_point.shape != (3,):
-            raise ValueError(f"via_point must have shape (3,), got {via_point.shape}")
+        if via_point.shape != (3,) and (via_point.ndim != 2 or via_point.shape[1] != 3):
+            raise ValueError(f"via_point must have shape (3,) or (V, 3), got {via_point.shape}")
+        via_point = via_point.reshape(-1, 3)
 
     planes = [(0, 1), (0, 2), (1, 2)]
     axis_names = "xyz"
@@ -815,7 +824,7 @@ def end_effector_paths(snapshots_xyz: Sequence[tuple[str, np.ndarray, str]],
                 ax.plot(xyz[:1, a], xyz[:1, b], marker="s", markersize=4, color="black",
                         linestyle="none", zorder=5)
             if via_point is not None:
-                ax.plot([via_point[a]], [via_point[b]], **VIA_POINT_STYLE)
+                ax.plot(via_point[:, a], via_point[:, b], **VIA_POINT_STYLE)
             ax.set_xlabel(f"{axis_names[a]} [m]")
             ax.set_ylabel(f"{axis_names[b]} [m]")
             ax.set_title(f"{axis_names[a]}-{axis_names[b]}")
@@ -916,60 +925,70 @@ def optimizer_curves(curves: Sequence[Mapping], path: str | os.PathLike, *, titl
 
 # --- The figures of a training run (python -m pi2jax.train) ----------------------------------
 
-SUCCESS_TERMS = ("switch", "door")
 
-
-def write_run_figures(out, dirs, task, rows, snapshots, seeds) -> None:
+def write_run_figures(out, dirs, task, rows, snapshots, seeds) -> dict[Path, Figure]:
     """The figures of a run of S = len(dirs) learners. One learner: its figures in ``out``
     (:func:`write_figures`). S learners: the median and interquartile learning curve in ``out``,
     and each learner's figures in its own directory. rows: (S,) lists of history rows;
-    snapshots: (S,) dicts {update: snapshot}; seeds: (S,)."""
+    snapshots: (S,) dicts {update: snapshot}; seeds: (S,). Returns {path: saved figure}."""
     if len(dirs) == 1:
-        write_figures(out, task, rows[0], snapshots[0])
-        return
+        return write_figures(out, task, rows[0], snapshots[0])
     n = min(len(r) for r in rows)
     costs = np.array([[row["cost"] for row in r[:n]] for r in rows])
-    learning_curve_seeds(np.arange(n), costs, Path(out) / "learning_curve.png",
-                         title=task.info.name, seeds=seeds)
+    path = Path(out) / "learning_curve.png"
+    figs = {path: learning_curve_seeds(np.arange(n), costs, path, title=task.info.name,
+                                       seeds=seeds)}
     for d, r, snaps in zip(dirs, rows, snapshots):
-        write_figures(d, task, r, snaps)
+        figs.update(write_figures(d, task, r, snaps))
+    return figs
 
 
-def write_figures(out, task, rows, snapshots) -> None:
+def write_figures(out, task, rows, snapshots) -> dict[Path, Figure]:
     """One learner's figures in ``out``: the learning curve of its history rows and, per
     ``info.figures``, the figures of its snapshots {update: :func:`pi2jax.recorder.snapshot`}
-    ("q", "q_d", "kp" (N, D), "sites" (N, n_sites, 3), "qpos" (N, nq), the last optional)."""
+    ("q", "q_d", "kp" (N, D), "sites" (N, n_sites, 3), "qpos" (N, nq), the last optional).
+    What they show of the task comes from ``info.display`` (:mod:`pi2jax.display`): the via-points,
+    the object whose angle ``object_angle.png`` draws (only if declared, and only from snapshots
+    with "qpos") and the success term of the learning curve. Returns {path: saved figure}."""
     out = Path(out)
-    spec, info, c, dt = task.spec, task.info, task.hyper.cost, task.spec.dmp.dt
+    spec, info, dt = task.spec, task.info, task.spec.dmp.dt
     history = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    learning_curve(history, out / "learning_curve.png", components=info.components,
-                   title=info.name, success=_success_column(info, history))
+    figs = {}
+    path = out / "learning_curve.png"
+    figs[path] = learning_curve(history, path, components=info.components, title=info.name,
+                                success=_success_column(info, history))
     t = np.arange(spec.dmp.n_steps) * dt
     ups = sorted(snapshots)
     styles = _snapshot_styles(ups)
     snaps = [Snapshot(f"update {u}", snapshots[u]["q"], snapshots[u]["q_d"],
                       snapshots[u]["kp"], styles[u]) for u in ups]
-    obj = _object(c)
+    vias = _declared(info, ViaPoints)
+    obj = next(iter(_declared(info, ObjectAngle)), None)
     angles = _object_angles(obj, snapshots) if obj else {}
     onsets = _onset_marks(obj, angles, styles, dt) if obj else []
-    marks = _via_marks(c, dt) + onsets
+    marks = _via_marks(vias) + onsets
     if "trajectories" in info.figures:
-        trajectories(t, snaps, out / "trajectories.png", joint_names=info.joint_names,
-                     via_points=_cost_via_points(c, dt), title=info.name, marks=marks,
-                     limits=_joint_limits(task))
+        path = out / "trajectories.png"
+        figs[path] = trajectories(t, snaps, path, joint_names=info.joint_names,
+                                  via_points=_joint_via_points(vias), title=info.name,
+                                  marks=marks, limits=_joint_limits(task))
     if "gain_schedules" in info.figures:
-        gain_schedules(t, snaps, out / "gain_schedules.png", joint_names=info.joint_names,
-                       title=info.name, marks=marks)
+        path = out / "gain_schedules.png"
+        figs[path] = gain_schedules(t, snaps, path, joint_names=info.joint_names,
+                                    title=info.name, marks=marks)
     if "end_effector_paths" in info.figures:
         paths = [(f"update {u}", snapshots[u]["sites"][:, 0], styles[u]) for u in ups]
-        via_point = np.asarray(c["via_point"]) if "via_point" in c else None
-        end_effector_paths(paths, out / "end_effector_paths.png", via_point=via_point,
-                           title=info.name)
+        positions = [p for v in vias for p in v.positions]
+        path = out / "end_effector_paths.png"
+        figs[path] = end_effector_paths(paths, path, title=info.name,
+                                        via_point=np.array(positions) if positions else None)
     if "object_angle" in info.figures and angles:
         curves = [(f"update {u}", angles[u], styles[u]) for u in sorted(angles)]
-        object_angle(t, curves, out / "object_angle.png", threshold=obj.threshold,
-                     threshold_label=obj.threshold_label, ylabel=obj.ylabel, marks=onsets,
-                     title=info.name)
+        path = out / "object_angle.png"
+        figs[path] = object_angle(t, curves, path, threshold=obj.threshold,
+                                  threshold_label=obj.threshold_label, ylabel=obj.ylabel,
+                                  marks=onsets, title=info.name)
+    return figs
 
 
 def _snapshot_styles(ups) -> dict:
@@ -979,79 +998,45 @@ def _snapshot_styles(ups) -> dict:
     return {ups[0]: "thin", **middle, ups[-1]: "thick"}
 
 
+def _declared(info, kind) -> list:
+    """The declarations of type ``kind`` in the task's ``info.display``, in order."""
+    return [d for d in info.display if isinstance(d, kind)]
+
+
 def _success_column(info, history) -> str | None:
-    """The history column of a task's terminal success term ("cost_switch", "cost_door": zero,
-    or at most 1e-6, when the task is achieved), or None."""
-    return next((f"cost_{n}" for n in info.components
-                 if n in SUCCESS_TERMS and f"cost_{n}" in history), None)
+    """The history column of the declared success term (``cost_<component>``: zero, or at most
+    1e-6, when the task is achieved), or None when none is declared or the history lacks it."""
+    return next((f"cost_{d.component}" for d in _declared(info, SuccessTerm)
+                 if f"cost_{d.component}" in history), None)
 
 
-def _cost_via_points(cost, dt) -> list:
-    """(joint, t [s], angle [rad]) of per-joint via-points (cost keys via_joint, via_step,
-    via_target: (V,) each), drawn as circles."""
-    if not {"via_joint", "via_step", "via_target"} <= set(cost):
-        return []
-    return [(int(j), float(s) * dt, float(v))
-            for j, s, v in zip(cost["via_joint"], cost["via_step"], cost["via_target"])]
+def _joint_via_points(vias) -> list:
+    """(joint, t [s], angle [rad]) of the declared per-joint via-points, drawn as circles."""
+    return [(j, t, a) for v in vias for j, t, a in zip(v.joints, v.times, v.angles)]
 
 
-def _via_marks(cost, dt) -> list:
-    """Time marks (label, t [s], None) at the via-point times (cost key via_step): one for a
-    task-space via-point, one per time for per-joint via-points (drawn as circles too)."""
-    if "via_step" not in cost:
-        return []
-    steps = np.atleast_1d(np.asarray(cost["via_step"]))
-    label = "via-point" if steps.size == 1 else "via-point times"
-    return [(label, float(k) * dt, None) for k in steps]
-
-
-class _Object(NamedTuple):
-    """The object a task moves: its name, qpos address, success threshold [rad], the distance
-    from rest that counts as moving [rad] (signed: opening only, else either way), and texts."""
-
-    name: str
-    qpos: int
-    threshold: float
-    moves: float
-    signed: bool
-    ylabel: str
-    threshold_label: str
-
-
-def _object(cost) -> _Object | None:
-    """The switch's lever or the door, found from the task's cost parameters; None if neither.
-    Motion onset uses the tasks' own thresholds (phantom_switch.LEVER_MOVES,
-    cbi_door.DOOR_MOVES)."""
-    from pi2jax.tasks.cbi_door import DOOR_MOVES as DOOR_MOVES_RAD
-    from pi2jax.tasks.phantom_switch import LEVER_MOVES as LEVER_MOVES_RAD
-
-    if "switch_qpos" in cost and "threshold" in cost:
-        return _Object("lever", int(cost["switch_qpos"]), float(cost["threshold"]),
-                       LEVER_MOVES_RAD, False, "lever angle [rad]", "switch threshold")
-    if "door_qpos" in cost and "psi_max" in cost:
-        return _Object("door", int(cost["door_qpos"]), float(cost["psi_max"]), DOOR_MOVES_RAD,
-                       True, "door angle $\\psi$ [rad]", "$\\psi_{max}$ (success)")
-    return None
+def _via_marks(vias) -> list:
+    """Time marks (label, t [s], None) at the declared via-point times: labelled by the
+    declaration, else "via-point" for a single time and "via-point times" for several."""
+    marks = []
+    for v in vias:
+        label = v.label or ("via-point" if len(v.times) == 1 else "via-point times")
+        marks += [(label, t, None) for t in v.times]
+    return marks
 
 
 def _object_angles(obj, snapshots) -> dict:
     """{update: (N,) the object's angle [rad]} of the snapshots that kept "qpos" (N, nq); a
     snapshot from an older checkpoint without it is left out."""
-    return {u: np.asarray(s["qpos"])[:, obj.qpos] for u, s in snapshots.items() if "qpos" in s}
-
-
-def _onset(obj, angle) -> int | None:
-    """The first step at which the object's angle (N,) is further than obj.moves from rest."""
-    moved = angle - angle[0]
-    steps = np.flatnonzero((moved if obj.signed else np.abs(moved)) > obj.moves)
-    return int(steps[0]) if steps.size else None
+    return {u: np.asarray(s["qpos"])[:, obj.qpos_address] for u, s in snapshots.items()
+            if "qpos" in s}
 
 
 def _onset_marks(obj, angles, styles, dt) -> list:
     """Time marks (label, t [s], style) of when the object starts to move in each snapshot."""
     marks = []
     for u in sorted(angles):
-        step = _onset(obj, angles[u])
+        step = obj.onset(angles[u])
         if step is not None:
             marks.append((f"{obj.name} moves (update {u})", step * dt, styles[u]))
     return marks

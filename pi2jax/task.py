@@ -18,7 +18,10 @@ import jax
 import numpy as np
 
 from pi2jax.dmp import DMPConfig
-from pi2jax.pi2 import check_method
+from pi2jax.engines.base import Engine
+from pi2jax.engines.mjx import MJX
+from pi2jax.methods.base import Method
+from pi2jax.methods.pi2 import PI2
 from pi2jax.rollout import Wiring
 
 GROUPS = ("traj", "gain")
@@ -34,10 +37,11 @@ class TaskSpec:
     cost_fn(record, plan, cost_params, dt) -> (step_costs {name: (N,)}, terminal_costs {name: ()});
     noise_per_step: draw eps per time step instead of once per roll-out; bound_gain_weights: also
     clip the gain weights theta_K to [K_min, K_max] after each update (the gains themselves are
-    always clipped, footnote 3); engine: what runs the roll-outs, "mjx" or a
-    :class:`pi2jax.native_engine.NativeEngine` (set it with ``native_engine.use_engine``);
-    method: the update, "pi2" (Table 1), "pibb" (PI^BB) or "pi2-cma" (PI²-CMA), see
-    :func:`pi2jax.pi2.update_with_elites` (set it with :func:`with_method`).
+    always clipped, footnote 3); engine: what runs the roll-outs, a
+    :class:`pi2jax.engines.base.Engine` (MJX by default; set it with
+    :func:`pi2jax.engines.use_engine`); method: the update, a
+    :class:`pi2jax.methods.base.Method` (PI², Table 1, by default; set it with
+    :func:`pi2jax.methods.with_method`).
     """
 
     dmp: DMPConfig
@@ -48,8 +52,8 @@ class TaskSpec:
     cost_fn: Callable
     noise_per_step: bool = False
     bound_gain_weights: bool = False
-    engine: object = "mjx"
-    method: str = "pi2"
+    engine: Engine = MJX()  # noqa: RUF009  frozen and hashable: one shared default is safe
+    method: Method = PI2()  # noqa: RUF009
 
     @property
     def n_total(self) -> int:
@@ -70,8 +74,9 @@ class TaskInfo:
     summary_fn(evaluation, hyper, dt) -> {name: float}: task success measures (NumPy, outside jit);
     snapshots: updates whose evaluation the CLI keeps for the figures (the last update always);
     figures: which of "trajectories", "gain_schedules", "end_effector_paths", "object_angle" (the
-    lever's or door's angle, found from the cost keys switch_qpos/threshold or door_qpos/psi_max)
-    the CLI draws besides the learning curve.
+    angle of the object that ``display`` declares) the CLI draws besides the learning curve;
+    display: what those figures show of the task, declarations of :mod:`pi2jax.display`
+    (``ViaPoints``, ``ObjectAngle``, ``SuccessTerm``; default none), checked when the info is made.
     """
 
     name: str = "task"
@@ -81,6 +86,12 @@ class TaskInfo:
     summary_fn: Callable | None = None
     snapshots: tuple[int, ...] = (0, 30)
     figures: tuple[str, ...] = ("trajectories",)
+    display: tuple = ()
+
+    def __post_init__(self):
+        from pi2jax import display
+
+        object.__setattr__(self, "display", display.check(self.display))
 
     def replace(self, **changes) -> TaskInfo:
         return dataclasses.replace(self, **changes)
@@ -96,8 +107,8 @@ class Hyper(NamedTuple):
     goal: (D,) DMP goal [rad] (the DMP starts where ``Task.data`` starts: see :func:`start_angles`).
     cost: task-specific cost parameters (a dict of arrays). tau_limit never exceeds the model's ctrlrange,
     which the engine applies as well.
-    variance_floor: () rho, "pi2-cma" only: the eigenvalues of the covariance that update n adapts
-    are kept >= rho sigma2 gamma^(n+1) per group.
+    method: the update method's own numbers (its ``default_params()``, e.g. PI²-CMA's
+    variance floor; ``()`` for PI²), set with the method by :func:`pi2jax.methods.with_method`.
     """
 
     h: jax.Array
@@ -110,7 +121,7 @@ class Hyper(NamedTuple):
     tau_limit: jax.Array
     goal: jax.Array
     cost: dict
-    variance_floor: object = np.float32(0.01)
+    method: object = ()
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: compared by identity, as pytrees of arrays are
@@ -134,6 +145,14 @@ class Task:
 
     def replace(self, **changes) -> Task:
         return dataclasses.replace(self, **changes)
+
+    def with_hyper(self, **changes) -> Task:
+        """The task with tunable numbers changed, in one call: ``task.with_hyper(h=5.0,
+        sigma2={"traj": 0.1})``. A dict field (sigma2, control_weight, cost) is updated key by
+        key; each value takes the dtype and must have the shape of the one it replaces. No
+        recompilation. ValueError (one line) for an unknown field or key, another shape, or a
+        negative or non-finite exploration variance."""
+        return self.replace(hyper=replaced_hyper(self.hyper, changes))
 
     def replace_info(self, **changes) -> Task:
         """The task with ``info`` fields changed (name, figures, snapshots, ...): no recompilation."""
@@ -181,11 +200,31 @@ def start_angles(task: Task) -> jax.Array:
     return task.data.qpos[jax.numpy.array(task.spec.wiring.qpos_idx)]
 
 
-def with_method(task: Task, method: str) -> Task:
-    """The task with its update ``method`` set: "pi2" (Table 1), "pibb" (PI^BB) or "pi2-cma"
-    (PI²-CMA); a static field of the spec (another compiled iteration). ValueError (one line) for
-    another name, or for "pibb" with noise per time step (PI^BB weights whole roll-outs)."""
-    method = check_method(method)
-    if method == "pibb" and task.spec.noise_per_step:
-        raise ValueError("method 'pibb' takes noise constant over the roll-out; this task draws it per time step")
-    return task.replace(spec=task.spec.replace(method=method))
+def replaced_hyper(hyper: Hyper, changes: dict) -> Hyper:
+    """``hyper`` with ``changes`` ({field: value}; dict fields merged key by key), each value cast
+    to the dtype of the value it replaces and checked to have its shape (:meth:`Task.with_hyper`)."""
+    fields = dict(hyper._asdict())
+    for name, value in changes.items():
+        if name not in fields:
+            raise ValueError(f"Hyper has no field {name!r}; its fields: {', '.join(fields)}")
+        old = fields[name]
+        if isinstance(old, dict) and isinstance(value, dict):
+            unknown = sorted(set(value) - set(old))
+            if unknown:
+                raise ValueError(f"hyper.{name} has no key {unknown[0]!r}; its keys: {', '.join(old)}")
+            fields[name] = {**old, **{k: _like(v, old[k], f"{name}[{k!r}]") for k, v in value.items()}}
+        elif jax.tree.structure(old) == jax.tree.structure(value):
+            fields[name] = jax.tree.map(lambda o, v, n=name: _like(v, o, n), old, value)
+        else:
+            raise ValueError(f"hyper.{name} is {jax.tree.structure(old)}, got {jax.tree.structure(value)}")
+    for group, s2 in fields["sigma2"].items():
+        if not isinstance(s2, jax.core.Tracer) and not np.all(np.isfinite(s2) & (np.asarray(s2) >= 0)):
+            raise ValueError(f"hyper.sigma2[{group!r}] must be finite and >= 0, got {np.asarray(s2)}")
+    return Hyper(**fields)
+
+
+def _like(value, old, name: str):
+    new = jax.numpy.asarray(value, jax.numpy.result_type(old))
+    if new.shape != np.shape(old):
+        raise ValueError(f"hyper.{name} has shape {np.shape(old)}, got a value of shape {new.shape}")
+    return new

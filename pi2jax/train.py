@@ -26,13 +26,14 @@ from pathlib import Path
 from typing import NamedTuple
 
 from pi2jax import cli, distributed, rundir
-from pi2jax.names import ENGINES, METHODS
+from pi2jax.engines import ENGINES
+from pi2jax.methods import METHODS
 from pi2jax.tasks import TASKS, factory
 
 PROG = "python -m pi2jax.train"
 OUTPUTS = ("history.csv", "policy.npz", "summary.json", "learning_curve.png")
 CONFIG = ("task", "seed", "seeds", "n_rollouts", "n_elite", "bound_gain_weights", "engine",
-          "updates", "optimizer")  # what a checkpoint's run is, checked on --resume
+          "updates", "method")  # what a checkpoint's run is, checked on --resume
 
 
 def parser() -> argparse.ArgumentParser:
@@ -54,10 +55,12 @@ def parser() -> argparse.ArgumentParser:
                    help="write DIR/checkpoint.npz every this many updates (default 10), atomically")
     p.add_argument("--resume", type=Path, default=None, metavar="DIR",
                    help="continue the run in DIR from its checkpoint (same task and settings; --updates may extend it)")
-    p.add_argument("--engine", choices=ENGINES, default=None,
-                   help="roll-outs in MJX (default; all CPU cores as JAX devices) or in MuJoCo's C engine (mujoco.rollout)")
-    p.add_argument("--optimizer", choices=METHODS, default=None,
-                   help="the update: pi2 (Table 1, default), pibb (PI^BB) or pi2-cma (PI²-CMA); docs/library.md")
+    p.add_argument("--engine", type=cli.registered(ENGINES), default=None, metavar="ENGINE",
+                   help="roll-outs in mjx (default; all CPU cores as JAX devices), in mujoco (MuJoCo's C "
+                        "engine, mujoco.rollout), or in a registered or module.path:Class engine")
+    p.add_argument("--method", type=cli.registered(METHODS), default=None, metavar="METHOD",
+                   help="the update: pi2 (Table 1, default), pibb (PI^BB), pi2-cma (PI²-CMA), or a "
+                        "registered or module.path:Class method; docs/library.md")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     distributed.add_arguments(p)
     return p
@@ -178,7 +181,7 @@ def _new_run(args):
     settings = {"task": args.task, "seed": seed, "seeds": seeds, "n_rollouts": args.rollouts,
                 "n_elite": args.elites, "bound_gain_weights": bool(args.bound_gain_weights),
                 "engine": args.engine or "mjx", "updates": args.updates or 100,
-                "optimizer": args.optimizer or "pi2"}
+                "method": args.method or "pi2"}
     return settings, out
 
 
@@ -189,8 +192,8 @@ def _check_config(cfg: dict, path) -> None:
 
     kinds = {"task": lambda v: isinstance(v, str) and v != "", "seed": is_int(0, 2**32 - 1),
              "seeds": is_int(1, 4096), "n_rollouts": is_int(2), "n_elite": is_int(0),
-             "bound_gain_weights": lambda v: isinstance(v, bool), "engine": lambda v: v in ENGINES,
-             "updates": is_int(1), "optimizer": lambda v: v in METHODS}
+             "bound_gain_weights": lambda v: isinstance(v, bool), "engine": ENGINES.knows,
+             "updates": is_int(1), "method": METHODS.knows}
     for name, ok in kinds.items():
         if name not in cfg:
             raise ValueError(f"{path}: its config lacks {name!r}")
@@ -205,7 +208,9 @@ def _resume(args, meta: dict, out: Path) -> dict:
     from pi2jax import checkpoint
 
     path = out / checkpoint.FILE
-    cfg = {"seeds": 1, "optimizer": "pi2", **meta["config"]}  # runs from before --optimizer were PI²
+    cfg = {"seeds": 1, "method": "pi2", **meta["config"]}  # runs from before methods were PI²
+    if "optimizer" in cfg:  # the method's key in checkpoints before it was called so
+        cfg["method"] = cfg.pop("optimizer")
     _check_config(cfg, path)
     per = (lambda v: isinstance(v, list) and len(v) == cfg["seeds"]) if cfg["seeds"] > 1 \
         else (lambda v: isinstance(v, int))
@@ -215,7 +220,7 @@ def _resume(args, meta: dict, out: Path) -> dict:
         raise ValueError(f"{path}: its learners do not match its config's seeds = {cfg['seeds']}")
     given = {"task": args.task, "seed": args.seed, "seeds": args.seeds, "n_rollouts": args.rollouts,
              "n_elite": args.elites, "bound_gain_weights": args.bound_gain_weights, "engine": args.engine,
-             "optimizer": args.optimizer}
+             "method": args.method}
     for name, value in given.items():
         if value is not None and value != cfg[name]:
             raise ValueError(f"--resume {out} holds a run with {name} = {cfg[name]!r}, not {value!r}")
@@ -232,8 +237,8 @@ def _resume(args, meta: dict, out: Path) -> dict:
 
 def _build_task(settings):
     """The configured task; ValueError (one line) for anything that keeps it from being built."""
-    from pi2jax.native_engine import use_engine
-    from pi2jax.task import with_method
+    from pi2jax.engines import use_engine
+    from pi2jax.methods import with_method
     from pi2jax.tasks import accepts, contract, make_task
 
     name = settings["task"]
@@ -250,12 +255,12 @@ def _build_task(settings):
     task = contract.check(task)  # a user's task built without tasks.build.make: its costs' shapes
     if settings["bound_gain_weights"]:
         task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
-    return use_engine(with_method(task, settings["optimizer"]), settings["engine"])
+    return use_engine(with_method(task, settings["method"]), settings["engine"])
 
 
-def _runtime_info(mesh, engine: str) -> dict:
+def _runtime_info(mesh, engine) -> dict:
     """What the run runs on that changes its results: the JAX devices its roll-outs (or learners)
-    are split over (the mjx engine), of how many, the platform, x64; and the versions."""
+    are split over (an engine that shards), of how many, the platform, x64; and the versions."""
     import jax
     import jaxlib
     import mujoco
@@ -263,7 +268,7 @@ def _runtime_info(mesh, engine: str) -> dict:
 
     import pi2jax
 
-    return {"devices": (mesh.size if mesh is not None else 1) if engine == "mjx" else None,
+    return {"devices": (mesh.size if mesh is not None else 1) if engine.shards else None,
             "local_devices": jax.local_device_count(), "processes": jax.process_count(),
             "platform": jax.default_backend(),
             "x64": bool(jax.config.jax_enable_x64),
@@ -309,7 +314,6 @@ def _initial_state(task, settings, out, resuming: bool):
 
     from pi2jax import checkpoint
     from pi2jax import iteration as it
-    from pi2jax.pi2 import Elites
 
     n_seeds = settings["seeds"]
     batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
@@ -323,8 +327,7 @@ def _initial_state(task, settings, out, resuming: bool):
     nq = getattr(task.model, "nq", None)
     shapes = {"q": (n, d), "q_d": (n, d), "kp": (n, d), "sites": (n, None, 3), "qpos": (n, nq)}
     ck = checkpoint.load(out, expect=checkpoint.expected_members(fresh, key), snapshot_shapes=shapes)
-    saved = jax.tree.map(jnp.asarray, ck["state"])
-    state = it.LearnerState(saved["theta"], saved["update"], Elites(**saved["elites"]), saved.get("covariance"))
+    state = jax.tree.map(jnp.asarray, checkpoint.restore(fresh, ck["arrays"]))
     return state, jnp.asarray(ck["key"]), ck
 
 
@@ -456,8 +459,8 @@ def _locked(args, signals: _Signals, out: Path, lock: list, settings) -> int:
     batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
     seeds = [settings["seed"] + s for s in range(n_seeds)]
     # One learner: its roll-outs split over the devices; S learners: the learners split over them.
-    mesh = distributed.mesh(n_seeds if batched else spec.n_rollouts + 1) if settings["engine"] == "mjx" else None
-    runtime = _runtime_info(mesh, settings["engine"])
+    mesh = distributed.mesh(n_seeds if batched else spec.n_rollouts + 1) if spec.engine.shards else None
+    runtime = _runtime_info(mesh, spec.engine)
     if args.resume is not None:
         _check_runtime(meta.get("runtime"), runtime, out, "learners" if batched else "roll-outs")
 
@@ -510,10 +513,10 @@ def _train(run: _Run, state, key, t_start: float) -> int:
         print(signals.start_up_message(signals.received[0] if signals.received else signal.SIGINT), file=sys.stderr)
         return 130
     compile_s = time.perf_counter() - t_start
-    devices = f"{mesh.size} devices" if mesh is not None else "1 device" if settings["engine"] == "mjx" else "MuJoCo C engine"
+    devices = f"{mesh.size} devices" if mesh is not None else "1 device" if spec.engine.shards else "its own threads"
     resumed = "" if args.resume is None else f", resumed at update {start}"
     learners = f", {n_seeds} seeds ({seeds[0]}-{seeds[-1]})" if batched else ""
-    method = "" if spec.method == "pi2" else f", {spec.method}"
+    method = "" if settings["method"] == "pi2" else f", {settings['method']}"
     print(f"{info.name}{method}: K = {spec.n_rollouts} new + {spec.n_elite} elite roll-outs, N = {spec.dmp.n_steps} steps, "
           f"{updates} updates{learners}, {settings['engine']} ({devices}){resumed}; compiled in {compile_s:.1f} s"
           f"{' (lowered iteration from the cache)' if step.from_export else ''}", file=sys.stderr)

@@ -7,7 +7,7 @@ import pytest
 
 from pi2jax import dmp, learning, optimizer
 from pi2jax import iteration as it
-from pi2jax.pi2 import Elites
+from pi2jax.methods.base import Elites
 from pi2jax.tasks import make_task
 
 @pytest.fixture
@@ -31,15 +31,15 @@ def toy_problem(n=60, b=6):
 
 def test_the_optimizer_learns_a_policy_that_is_not_a_robot():
     g, w, costs = toy_problem()
-    opt = optimizer.pi2(g, w, n_rollouts=6, n_elite=2)
+    opt = optimizer.make(g, w, n_rollouts=6, n_elite=2)
     params = opt.default_params._replace(sigma2=jnp.float32(0.5), gamma=jnp.float32(0.97))
-    state = opt.init({"w": jnp.zeros((1, 6))})
+    state = opt.init(None, {"w": jnp.zeros((1, 6))})
 
     @jax.jit
     def one(state, params, key):
         samples, state = opt.ask(key, state, params)
         q, phi = costs(samples["w"])
-        return opt.tell(samples, q, state, params, terminal_costs=phi)
+        return opt.tell(None, samples, q, state, params, terminal_costs=phi)
 
     def total(theta):
         q, phi = costs(theta["w"][None])
@@ -65,45 +65,45 @@ def test_the_optimizer_takes_any_pytree_and_per_step_noise():
     """theta as a nested pytree of (B,) and (D, B) leaves gives the update of the same numbers as
     one (D, B) array; per-step noise gives samples (K, N, ...)."""
     g, w, _ = toy_problem()
-    opt = optimizer.pi2(g, w, n_rollouts=4)
+    opt = optimizer.make(g, w, n_rollouts=4)
     ask, tell = jax.jit(opt.ask), jax.jit(opt.tell)  # a few programs, not one per operation
     params = opt.default_params._replace(sigma2=0.3)
     key = jax.random.PRNGKey(3)
     flat = jnp.arange(18, dtype=jnp.float32).reshape(3, 6) / 10
     tree = {"a": flat[0], "b": (flat[1:],)}
-    s_flat, st_flat = ask(key, opt.init(flat), params)
-    s_tree, st_tree = ask(key, opt.init(tree), params)
+    s_flat, st_flat = ask(key, opt.init(None, flat), params)
+    s_tree, st_tree = ask(key, opt.init(None, tree), params)
     costs = jnp.linspace(0, 1, 4 * 60).reshape(4, 60)
-    new_flat, _ = tell(s_flat, costs, st_flat, params)
+    new_flat, _ = tell(None, s_flat, costs, st_flat, params)
     # the same noise, arranged as the tree
     same = {"a": s_flat[:, 0], "b": (s_flat[:, 1:],)}
-    new_tree, _ = tell(same, costs, st_tree, params)
+    new_tree, _ = tell(None, same, costs, st_tree, params)
     np.testing.assert_allclose(np.asarray(new_tree.mean["a"]), np.asarray(new_flat.mean[0]), rtol=1e-6)
     np.testing.assert_allclose(np.asarray(new_tree.mean["b"][0]), np.asarray(new_flat.mean[1:]), rtol=1e-6)
     assert jax.tree.map(jnp.shape, s_tree) == {"a": (4, 6), "b": ((4, 2, 6),)}
-    per_step = optimizer.pi2(g, w, n_rollouts=4, noise_per_step=True)
-    samples, state = jax.jit(per_step.ask)(key, per_step.init(tree), params)
+    per_step = optimizer.make(g, w, n_rollouts=4, noise_per_step=True)
+    samples, state = jax.jit(per_step.ask)(key, per_step.init(None, tree), params)
     assert jax.tree.map(jnp.shape, samples) == {"a": (4, 60, 6), "b": ((4, 60, 2, 6),)}
-    state, metrics = jax.jit(per_step.tell)(samples, costs, state, params)
+    state, metrics = jax.jit(per_step.tell)(None, samples, costs, state, params)
     assert np.all(np.isfinite(np.asarray(state.mean["a"]))) and metrics.cost_to_go.shape == (4, 60)
 
 
 def test_the_optimizer_says_what_is_wrong_with_its_inputs():
     g, w, _ = toy_problem()
-    opt = optimizer.pi2(g, w, n_rollouts=4)
+    opt = optimizer.make(g, w, n_rollouts=4)
     params = opt.default_params
-    state = opt.init({"w": jnp.zeros(6)})
+    state = opt.init(None, {"w": jnp.zeros(6)})
     samples, state = opt.ask(jax.random.PRNGKey(0), state, params)
     cases = [
-        (lambda: opt.tell(samples, jnp.zeros(4), state, params), r"costs has shape \(4,\), expected \(K, N\) = \(4, 60\).*per-episode"),
-        (lambda: opt.tell(samples, jnp.zeros((3, 60)), state, params), r"expected \(K, N\) = \(4, 60\)"),
-        (lambda: opt.tell(samples, jnp.zeros((4, 60)), state, params, terminal_costs=jnp.zeros((4, 1))),
+        (lambda: opt.tell(None, samples, jnp.zeros(4), state, params), r"costs has shape \(4,\), expected \(K, N\) = \(4, 60\).*per-episode"),
+        (lambda: opt.tell(None, samples, jnp.zeros((3, 60)), state, params), r"expected \(K, N\) = \(4, 60\)"),
+        (lambda: opt.tell(None, samples, jnp.zeros((4, 60)), state, params, terminal_costs=jnp.zeros((4, 1))),
          r"terminal_costs has shape \(4, 1\), expected \(K,\) = \(4,\)"),
-        (lambda: opt.tell({"w": samples["w"][:2]}, jnp.zeros((4, 60)), state, params), r"samples\['w'\] has shape \(2, 6\), expected \(4, 6\)"),
-        (lambda: opt.init({"w": jnp.zeros(5)}), r"theta\['w'\] has B = 5 basis weights, its basis is \(60, 6\)"),
-        (lambda: opt.init({"w": jnp.zeros((1, 2, 6))}), r"theta\['w'\] must be \(B,\) or \(D, B\)"),
-        (lambda: optimizer.pi2(g, n_rollouts=1), "n_rollouts must be an integer >= 2"),
-        (lambda: optimizer.pi2(g, n_rollouts=4, n_elite=5), r"n_elite must be an integer in \[0, n_rollouts = 4\]"),
+        (lambda: opt.tell(None, {"w": samples["w"][:2]}, jnp.zeros((4, 60)), state, params), r"samples\['w'\] has shape \(2, 6\), expected \(4, 6\)"),
+        (lambda: opt.init(None, {"w": jnp.zeros(5)}), r"theta\['w'\] has B = 5 basis weights, its basis is \(60, 6\)"),
+        (lambda: opt.init(None, {"w": jnp.zeros((1, 2, 6))}), r"theta\['w'\] must be \(B,\) or \(D, B\)"),
+        (lambda: optimizer.make(g, n_rollouts=1), "n_rollouts must be an integer >= 2"),
+        (lambda: optimizer.make(g, n_rollouts=4, n_elite=5), r"n_elite must be an integer in \[0, n_rollouts = 4\]"),
         (lambda: opt.ask(jax.random.PRNGKey(0), state, params._replace(sigma2={"v": 1.0})), "sigma2 must be one value or a pytree like theta"),
     ]
     for call, message in cases:
@@ -126,7 +126,7 @@ def tell_on_the_iterations_rollouts(task, physics_task, key):
     samples = {g: v[:task.spec.n_rollouts] for g, v in rows.items()}
     _, _, step, terminal = _rollouts(physics_task, samples)
     opt, params = optimizer.for_task(task)
-    told, metrics = jax.jit(opt.tell)(samples, sum(step.values()), opt.init(state.theta, params), params,
+    told, metrics = jax.jit(opt.tell)(None, samples, sum(step.values()), opt.init(None, state.theta, params), params,
                                       sum(terminal.values()))
     return told, metrics, new, it_metrics, state, samples
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from pi2jax import iteration as it
-from pi2jax.native_engine import native_rollout, use_engine
+from pi2jax.engines import use_engine
+from pi2jax.engines.mujoco import native_rollout
 from pi2jax.tasks import make_task
 from test_rollout import c_pd_loop
 
@@ -112,4 +113,4 @@ def test_engine_errors_are_one_line(tasks):
     bias = task.replace(spec=task.spec.replace(wiring=type(w)(w.qpos_idx, w.dof_idx, w.act_idx, w.site_ids, 1, "bias")))
     with pytest.raises(ValueError, match="feedforward 'none'"):
         use_engine(bias, "mujoco")
-    assert use_engine(use_engine(task, "mujoco"), "mjx").spec.engine == "mjx"
+    assert use_engine(use_engine(task, "mujoco"), "mjx").spec.engine.name == "mjx"

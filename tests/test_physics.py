@@ -163,7 +163,7 @@ def _first_update_is_sane(task, rows, step_costs, terminal_costs):
     hp = task.hyper
     q = sum(v[:k] for v in step_costs.values())
     phi = sum(v[:k] for v in terminal_costs.values()) if terminal_costs else np.zeros(k, np.float32)
-    state, metrics = jax.jit(opt.tell)({g: v[:k] for g, v in rows.items()}, q, opt.init(task.theta0), params, phi)
+    state, metrics = jax.jit(opt.tell)(None, {g: v[:k] for g, v in rows.items()}, q, opt.init(None, task.theta0), params, phi)
     assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree.leaves(state.mean))
     assert int(metrics.n_excluded) == task.spec.n_elite  # only the empty elite slots of a first update
     kp = np.asarray(jax.jit(it.plan)(task, state.mean).kp)  # the DMP and gains only: no physics

@@ -152,6 +152,10 @@ def test_end_effector_paths_png(tmp_path):
     assert _is_png(path)
     plots.end_effector_paths(entries[:1], tmp_path / "ee2.png")
     assert _is_png(tmp_path / "ee2.png")
+    two = np.array([[0.7, 0.3, 0.1], [0.5, 0.2, 0.4]])  # (V, 3): one circle per via-point
+    fig = plots.end_effector_paths(entries[:1], tmp_path / "ee3.png", via_point=two)
+    (circles,) = [line for line in fig.axes[1].lines if line.get_marker() == "o"]
+    assert list(circles.get_xdata()) == [0.7, 0.5] and list(circles.get_ydata()) == [0.1, 0.4]
     assert plt.get_fignums() == []
 
 
@@ -161,6 +165,8 @@ def test_end_effector_paths_validation(tmp_path):
         plots.end_effector_paths([("a", np.zeros((10, 2)), "thin")], tmp_path / "a.png")
     with pytest.raises(ValueError, match="via_point"):
         plots.end_effector_paths([("a", x, "thin")], tmp_path / "b.png", via_point=np.zeros(2))
+    with pytest.raises(ValueError, match=r"\(3,\) or \(V, 3\)"):
+        plots.end_effector_paths([("a", x, "thin")], tmp_path / "b.png", via_point=np.zeros((2, 2)))
     with pytest.raises(ValueError, match="style"):
         plots.end_effector_paths([("a", x, "wavy")], tmp_path / "c.png")
     assert plt.get_fignums() == []

@@ -63,14 +63,15 @@ def evaluation(u, s=None):
 
 
 def state(s=None):
-    """A host LearnerState stand-in (theta, update, elites), with a leading S axis if s."""
+    """A host LearnerState stand-in (theta, update, elites; a pytree of NumPy arrays, as a
+    checkpoint stores any), with a leading S axis if s."""
     lead = () if s is None else (s,)
     groups = ("traj", "gain")
-    elites = SimpleNamespace(samples={g: np.zeros((*lead, 1, D, 4)) for g in groups},
-                             state_costs=np.zeros((*lead, 1, N)),
-                             terminal_costs=np.zeros((*lead, 1)), valid=np.zeros((*lead, 1), bool))
-    return SimpleNamespace(theta={g: np.ones((*lead, D, 4)) for g in groups},
-                           update=np.zeros(lead, np.int32), elites=elites)
+    elites = dict(samples={g: np.zeros((*lead, 1, D, 4)) for g in groups},
+                  state_costs=np.zeros((*lead, 1, N)),
+                  terminal_costs=np.zeros((*lead, 1)), valid=np.zeros((*lead, 1), bool))
+    return dict(theta={g: np.ones((*lead, D, 4)) for g in groups},
+                update=np.zeros(lead, np.int32), elites=elites)
 
 
 def run(rec, calls, s=None, failures=()):

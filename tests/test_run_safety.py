@@ -16,7 +16,6 @@ import subprocess
 import sys
 import time
 import zipfile
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -381,13 +380,13 @@ def test_a_checkpoint_with_its_rows_still_resumes(runs, tmp_path, capsys):
 
 
 
-def test_a_checkpoint_from_before_the_optimizer_option_resumes_as_pi2(runs, tmp_path, capsys):
-    """Checkpoints written before --optimizer had no "optimizer" in their config: PI² runs."""
+def test_a_checkpoint_from_before_the_method_option_resumes_as_pi2(runs, tmp_path, capsys):
+    """Checkpoints written before --method had no "method" in their config: PI² runs."""
     done = copy(runs, "three", tmp_path)
-    assert checkpoint.read_meta(done)["config"]["optimizer"] == "pi2"
-    edit_checkpoint(done, lambda meta: {**meta, "config": {k: v for k, v in meta["config"].items() if k != "optimizer"}})
-    code, err = run(["--resume", done, "--optimizer", "pibb", "--no-plots"], capsys)
-    assert code == 2 and one_line(err) and "holds a run with optimizer = 'pi2', not 'pibb'" in err, err
+    assert checkpoint.read_meta(done)["config"]["method"] == "pi2"
+    edit_checkpoint(done, lambda meta: {**meta, "config": {k: v for k, v in meta["config"].items() if k != "method"}})
+    code, err = run(["--resume", done, "--method", "pibb", "--no-plots"], capsys)
+    assert code == 2 and one_line(err) and "holds a run with method = 'pi2', not 'pibb'" in err, err
     code, err = run(["--resume", done, "--task", DWELL, "--updates", "6", "--no-plots"], capsys)
     assert code == 0, err
     assert history(done) == history(runs / "six") and same_policy(done, runs / "six")
@@ -447,9 +446,7 @@ def test_the_loader_checks_members_before_reading_them(runs, tmp_path, change, m
 def test_the_loader_checks_shapes_against_the_task_before_reading(runs, tmp_path, capsys, monkeypatch):
     done = copy(runs, "three", tmp_path)
     state = checkpoint.load(done)["state"]
-    expect = checkpoint.expected_members(
-        SimpleNamespace(theta=state["theta"], update=state["update"], elites=SimpleNamespace(**state["elites"])),
-        np.zeros(2, np.uint32))
+    expect = checkpoint.expected_members(state, np.zeros(2, np.uint32))
     assert checkpoint.load(done, expect=expect)["next_call"] == 3
     d, b = state["theta"]["traj"].shape
     wrong = {**expect, "theta_traj": ((d, b + 1), np.dtype(np.float32))}

@@ -99,7 +99,7 @@ def test_the_gravity_compensated_kuka_stays_off_its_limits():
 @pytest.mark.slow  # full tier: a benchmark tool
 def test_the_native_overhead_timers_see_the_engines_calls_and_are_removed():
     from benchmarks import native_overhead
-    from pi2jax.native_engine import NativeEngine, pd_actuator_model
+    from pi2jax.engines.mujoco import MuJoCo, pd_actuator_model
 
     row = native_overhead.measure("phantom_viapoint", 2, reps=1)
     assert set(native_overhead.PARTS) < set(row)
@@ -107,6 +107,6 @@ def test_the_native_overhead_timers_see_the_engines_calls_and_are_removed():
     assert row["C roll-outs"] + row["controls"] < row["iteration"]
     task = throughput.task_with_rollouts("phantom_viapoint", 2)
     spec, info = task.spec, task.info
-    native = pd_actuator_model(NativeEngine(info.model_file, spec.wiring))
+    native = pd_actuator_model(MuJoCo(info.model_file, spec.wiring))
     assert not {"run", "controls", "initial_states"} & set(vars(native))
     assert isinstance(native.pool, mujoco.rollout.Rollout)  # the timers are gone after the measurement

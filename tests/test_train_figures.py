@@ -1,6 +1,6 @@
 """The CLI's figures (pi2jax.plots.write_figures, write_run_figures) from synthetic histories and
-snapshots (no training): which PNGs a switch-, door- or via-point-like task gets, their markers, and
-snapshots with and without "qpos"."""
+snapshots (no training): which PNGs a switch-, door- or via-point-like task gets from what its
+TaskInfo.display declares, their markers, and snapshots with and without "qpos"."""
 
 from types import SimpleNamespace
 
@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from pi2jax import checkpoint, plots
+from pi2jax.display import ObjectAngle, SuccessTerm, ViaPoints
+from pi2jax.task import TaskInfo
 
 N, DT = 200, 0.01
 HINGE = 3
@@ -22,13 +24,12 @@ def _model(ranges):
                            jnt_limited=np.ones(j, bool), jnt_range=ranges)
 
 
-def _task(names, cost, components, figures, ranges):
+def _task(names, display, components, figures, ranges):
     spec = SimpleNamespace(dmp=SimpleNamespace(n_steps=N, dt=DT),
                            wiring=SimpleNamespace(qpos_idx=tuple(range(len(names)))))
-    info = SimpleNamespace(name="fake", components=components, joint_names=tuple(names),
-                           figures=figures)
-    return SimpleNamespace(spec=spec, info=info, hyper=SimpleNamespace(cost=cost),
-                           model=_model(ranges))
+    info = TaskInfo(name="fake", components=components, joint_names=tuple(names),
+                    figures=figures, display=display)
+    return SimpleNamespace(spec=spec, info=info, model=_model(ranges))
 
 
 def _snapshot(d, nq, obj_qpos, onset, gain):
@@ -51,17 +52,18 @@ def _rows(name, values):
 
 @pytest.fixture
 def switch_task():
-    cost = {"switch_qpos": np.int32(3), "threshold": 0.35, "w_switch": 500.0}
-    return _task(["SR", "SFE", "EB"], cost, ("gain", "switch"),
+    lever = ObjectAngle("lever", np.int32(3), 0.35, 0.02, "lever angle [rad]", "switch threshold")
+    return _task(["SR", "SFE", "EB"], (lever, SuccessTerm("switch")), ("gain", "switch"),
                  ("gain_schedules", "trajectories", "object_angle"),
                  [(-1.0, 1.0), (-0.5, 1.2), (0.61, 2.7), (0.0, 0.7)])
 
 
 @pytest.fixture
 def door_task():
-    cost = {"door_qpos": np.int32(7), "psi_max": 0.3}
+    door = ObjectAngle("door", 7, 0.3, 0.005, increasing_only=True)
     names = ("SFE", "SAA", "HR", "EB", "WR", "WFE", "WAA")
-    return _task(names, cost, ("gain", "door"), ("trajectories", "gain_schedules", "object_angle"),
+    return _task(names, (door, SuccessTerm("door")), ("gain", "door"),
+                 ("trajectories", "gain_schedules", "object_angle"),
                  [(-0.8, 3.0)] * 7 + [(0.0, 0.6)])
 
 
@@ -88,7 +90,7 @@ def test_marks_limits_and_success_of_a_door(door_task):
              100: _snapshot(7, 8, 7, 50, 30.0)}
     styles = plots._snapshot_styles(sorted(snaps))
     assert styles == {0: "thin", 30: "dashed", 100: "thick"}
-    obj = plots._object(door_task.hyper.cost)
+    (obj,) = plots._declared(door_task.info, ObjectAngle)
     assert obj.name == "door" and obj.threshold == pytest.approx(0.3)
     angles = plots._object_angles(obj, snaps)
     marks = plots._onset_marks(obj, angles, styles, DT)
@@ -101,19 +103,23 @@ def test_marks_limits_and_success_of_a_door(door_task):
     assert plots._success_column(door_task.info, {}) is None
 
 
-def test_lever_moves_either_way_and_via_point_marks(switch_task):
-    obj = plots._object(switch_task.hyper.cost)
+def test_lever_moves_either_way_and_via_point_marks(switch_task, door_task):
+    (obj,) = plots._declared(switch_task.info, ObjectAngle)
     lever = np.zeros(N)
     lever[40:] = -0.05  # the lever is pushed back: it moved
-    assert obj.name == "lever" and plots._onset(obj, lever) == 40
-    assert plots._onset(obj, np.full(N, 0.01)) is None
-    assert plots._object({"via_step": 3}) is None
-    assert plots._via_marks({"via_step": np.int32(250)}, 0.002) == [("via-point", 0.5, None)]
-    per_joint = {"via_step": np.array([10, 20]), "via_joint": np.array([0, 1]),
-                 "via_target": np.array([0.1, 0.2])}
-    assert plots._via_marks(per_joint, DT) == [("via-point times", 10 * DT, None),
-                                               ("via-point times", 20 * DT, None)]
-    assert plots._cost_via_points(per_joint, DT) == [(0, 0.1, 0.1), (1, 0.2, 0.2)]
+    assert obj.name == "lever" and obj.onset(lever) == 40
+    assert obj.onset(np.full(N, 0.01)) is None
+    (door,) = plots._declared(door_task.info, ObjectAngle)
+    assert door.onset(lever) is None and door.onset(-lever) == 40  # a door moves when it opens
+    assert plots._declared(switch_task.info, ViaPoints) == []
+    assert plots._via_marks([ViaPoints(times=(0.5,))]) == [("via-point", 0.5, None)]
+    per_joint = ViaPoints(times=np.array([10, 20]) * DT, joints=np.array([0, 1]),
+                          angles=np.array([0.1, 0.2]))
+    assert plots._via_marks([per_joint]) == [("via-point times", 10 * DT, None),
+                                             ("via-point times", 20 * DT, None)]
+    assert plots._joint_via_points([per_joint]) == [(0, 0.1, 0.1), (1, 0.2, 0.2)]
+    named = ViaPoints(times=(0.1,), label="touch")
+    assert plots._via_marks([per_joint, named])[-1] == ("touch", 0.1, None)
 
 
 @pytest.mark.slow  # full tier: the default tier draws the Phantom's figures
@@ -149,9 +155,9 @@ def test_checkpoint_keeps_the_fields_it_was_given(tmp_path, with_qpos):
     snap = _snapshot(3, 4, 3, 100, 1.0)
     if not with_qpos:
         del snap["qpos"]
-    elites = SimpleNamespace(samples={"traj": np.zeros(1)}, state_costs=np.zeros(1),
-                             terminal_costs=np.zeros(1), valid=np.zeros(1, bool))
-    state = SimpleNamespace(theta={"traj": np.zeros((3, 2))}, update=np.int32(0), elites=elites)
+    elites = dict(samples={"traj": np.zeros(1)}, state_costs=np.zeros(1),
+                  terminal_costs=np.zeros(1), valid=np.zeros(1, bool))
+    state = dict(theta={"traj": np.zeros((3, 2))}, update=np.int32(0), elites=elites)
     one, per_learner = ({0: snap, 10: snap}, lambda s: s), ([{0: snap}, {1: snap}], lambda s: s[1])
     for snapshots, pick in (one, per_learner):
         checkpoint.save(tmp_path, config={}, state=state, key=np.zeros(2, np.uint32), next_call=1,

@@ -1,8 +1,9 @@
-"""PI^BB and PI²-CMA (pi2jax.pi2's ``method``): against the NumPy loops of tests/reference_variants.py,
+"""PI^BB and PI²-CMA (pi2jax.methods): against the NumPy loops of tests/reference_variants.py,
 jit against eager, the library optimizer on a quadratic cost, the names checked."""
 
 import pathlib
 import sys
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -11,8 +12,10 @@ import pytest
 
 from pi2jax import dmp, optimizer
 from pi2jax import iteration as it
-from pi2jax.pi2 import METHODS, Elites, update_with_elites
-from pi2jax.task import with_method
+from pi2jax.methods import METHODS, resolve
+from pi2jax.methods.base import Basis, Elites, Params, update_with_elites
+from pi2jax.methods.pi2_cma import CMAParams, CMAState
+from pi2jax.methods import with_method
 
 _TESTS = pathlib.Path(__file__).resolve().parent
 if str(_TESTS) not in sys.path:
@@ -54,21 +57,37 @@ def make_case(seed, per_step=False, K=5, E=3, N=30, D=2, B=6, B_gain=4):
                 covariance=covariance, min_variance={"traj": 0.05, "gain": 0.02})
 
 
+class Out(NamedTuple):
+    delta: dict
+    elites: Elites
+    info: object
+    valid: object
+    finite: object
+    covariance: object
+
+
 def run_core(case, method, jit=False):
-    """update_with_elites on a case, eager (its operations' compiles are shared by the tests) or jitted."""
+    """The shared update (methods.base.update_with_elites) of ``method`` on a case, eager (its
+    operations' compiles are shared by the tests) or jitted. The case's min_variance is PI²-CMA's
+    floor rho sigma2 gamma^(n+1) with sigma2 = min_variance, rho = gamma = 1."""
     f = lambda x: jnp.asarray(x)  # noqa: E731
-    elites = Elites({g: f(v) for g, v in case["elite_samples"].items()}, f(case["elite_state_costs"]),
+    groups = lambda name: {g: f(v) for g, v in case[name].items()}  # noqa: E731
+    elites = Elites(groups("elite_samples"), f(case["elite_state_costs"]),
                     f(case["elite_terminal_costs"]), f(case["elite_valid"]))
-    cma = {}
-    if method == "pi2-cma":
-        cma = dict(covariance={g: f(v) for g, v in case["covariance"].items()},
-                   min_variance={g: f(v) for g, v in case["min_variance"].items()})
-    args = ({g: f(v) for g, v in case["theta"].items()}, {g: f(v) for g, v in case["samples"].items()},
-            f(case["state_costs"]), f(case["terminal_costs"]), elites, {g: f(v) for g, v in case["basis"].items()},
-            {g: f(v) for g, v in case["activations"].items()}, {g: f(v) for g, v in case["control_weight"].items()},
-            f(case["h"]))
-    update = jax.jit(update_with_elites, static_argnames="method") if jit else update_with_elites
-    return update(*args, method=method, **cma)
+    strategy = resolve(method)
+    params = Params(groups("min_variance"), f(1.0), f(case["h"]), groups("control_weight"),
+                    CMAParams(f(1.0)) if method == "pi2-cma" else ())
+    state = CMAState(groups("covariance")) if method == "pi2-cma" else ()
+
+    def update(theta, samples, q, phi, elites, basis, params, state):
+        return update_with_elites(strategy, theta, samples, q, phi, elites, basis, params,
+                                  jnp.zeros((), jnp.int32), state)
+
+    update = jax.jit(update) if jit else update
+    told = update(groups("theta"), groups("samples"), f(case["state_costs"]), f(case["terminal_costs"]),
+                  elites, Basis(groups("basis"), groups("activations")), params, state)
+    covariance = told.state.covariance if method == "pi2-cma" else None
+    return Out(told.delta, told.elites, told.info, told.valid, told.finite, covariance)
 
 
 def check_against_reference(case, method):
@@ -167,19 +186,19 @@ def quadratic(b=5, n=20):
 @pytest.mark.parametrize("method", ["pibb", "pi2-cma"])
 def test_the_variants_reduce_a_quadratic_cost(method):
     g, w, costs = quadratic()
-    opt = optimizer.pi2(g, w, n_rollouts=8, n_elite=2, method=method)
-    assert opt.method == method
+    opt = optimizer.make(g, w, n_rollouts=8, n_elite=2, method=method)
+    assert opt.method.name == method
     params = opt.default_params._replace(sigma2=jnp.float32(0.3), gamma=jnp.float32(0.98))
-    state = opt.init(jnp.zeros((2, 5), jnp.float32), params)
+    state = opt.init(None, jnp.zeros((2, 5), jnp.float32), params)
     if method == "pi2-cma":
-        np.testing.assert_array_equal(np.asarray(state.covariance), np.broadcast_to(0.3 * np.eye(5, dtype=np.float32), (2, 5, 5)))
+        np.testing.assert_array_equal(np.asarray(state.method_state.covariance), np.broadcast_to(0.3 * np.eye(5, dtype=np.float32), (2, 5, 5)))
     else:
-        assert state.covariance is None
+        assert state.method_state == ()
 
     @jax.jit
     def one(state, key):
         samples, state = opt.ask(key, state, params)
-        return opt.tell(samples, costs(samples), state, params)
+        return opt.tell(None, samples, costs(samples), state, params)
 
     before = float(jnp.sum(costs(state.mean[None])))
     for key in jax.random.split(jax.random.PRNGKey(0), 40):
@@ -188,17 +207,17 @@ def test_the_variants_reduce_a_quadratic_cost(method):
     assert after < 0.05 * before, (before, after)
     np.testing.assert_allclose(np.asarray(metrics.probabilities.sum(0)), 1.0, rtol=1e-5)
     if method == "pi2-cma":  # adapted: no longer sigma2 I, and never below its bound rho sigma2 gamma^n
-        lam = np.linalg.eigvalsh(np.asarray(state.covariance, np.float64))
+        lam = np.linalg.eigvalsh(np.asarray(state.method_state.covariance, np.float64))
         assert lam.min() >= 0.01 * 0.3 * 0.98 ** 40 * (1 - 1e-3)
-        assert not np.allclose(np.asarray(state.covariance), 0.3 * np.eye(5), atol=1e-3)
+        assert not np.allclose(np.asarray(state.method_state.covariance), 0.3 * np.eye(5), atol=1e-3)
 
 
 def test_pi2_cma_samples_with_its_covariance():
     g, w, _ = quadratic()
-    opt = optimizer.pi2(g, w, n_rollouts=4000, method="pi2-cma")
+    opt = optimizer.make(g, w, n_rollouts=4000, method="pi2-cma")
     sigma = np.array([[0.5, 0.2, 0.0, 0.0, 0.0], [0.2, 0.3, 0.0, 0.0, 0.0]] + [[0.0] * 5] * 3)
     sigma[2:, 2:] = 0.1 * np.eye(3)
-    state = opt.init(jnp.ones(5, jnp.float32))._replace(covariance=jnp.asarray(sigma, jnp.float32))
+    state = opt.init(None, jnp.ones(5, jnp.float32))._replace(method_state=CMAState(jnp.asarray(sigma, jnp.float32)))
     samples, _ = opt.ask(jax.random.PRNGKey(1), state, opt.default_params)
     np.testing.assert_allclose(np.cov(np.asarray(samples - 1.0).T), sigma, atol=0.03)
 
@@ -206,31 +225,31 @@ def test_pi2_cma_samples_with_its_covariance():
 def test_method_names_are_checked():
     g, w, _ = quadratic()
     cases = [
-        (lambda: optimizer.pi2(g, n_rollouts=4, method="bogus"), r"unknown optimizer method 'bogus'; choose one of pi2, pibb, pi2-cma"),
-        (lambda: optimizer.pi2(g, n_rollouts=4, method="pibb", noise_per_step=True), "noise constant over the roll-out"),
+        (lambda: optimizer.make(g, n_rollouts=4, method="bogus"), r"unknown method 'bogus'; choose one of pi2, pibb, pi2-cma"),
+        (lambda: optimizer.make(g, n_rollouts=4, method="pibb", noise_per_step=True), "noise constant over the roll-out"),
     ]
     for call, message in cases:
         with pytest.raises(ValueError, match=message) as err:
             call()
         assert "\n" not in str(err.value)
-    assert METHODS == ("pi2", "pibb", "pi2-cma")
+    assert METHODS.names()[:3] == ("pi2", "pibb", "pi2-cma")
 
 
 def test_with_method_sets_the_spec(phantom_task):
-    for method in METHODS:
+    for method in METHODS.names()[:3]:
         task = with_method(phantom_task, method)
-        assert task.spec.method == method and task.theta0 is phantom_task.theta0
-    assert phantom_task.spec.method == "pi2"
+        assert task.spec.method.name == method and task.theta0 is phantom_task.theta0
+    assert phantom_task.spec.method.name == "pi2"
     assert with_method(phantom_task, "pibb").spec != phantom_task.spec  # another compiled iteration
-    with pytest.raises(ValueError, match="unknown optimizer method 'cma'") as err:
+    with pytest.raises(ValueError, match="unknown method 'cma'") as err:
         with_method(phantom_task, "cma")
     assert "\n" not in str(err.value)
     per_step = phantom_task.replace(spec=phantom_task.spec.replace(noise_per_step=True))
     with pytest.raises(ValueError, match="constant over the roll-out"):
         with_method(per_step, "pibb")
     state = it.init(with_method(phantom_task, "pi2-cma"))
-    assert state.covariance["traj"].shape == (3, 10, 10) and it.init(phantom_task).covariance is None
-    np.testing.assert_allclose(np.asarray(state.covariance["gain"][0]),
+    assert state.method_state.covariance["traj"].shape == (3, 10, 10) and it.init(phantom_task).method_state == ()
+    np.testing.assert_allclose(np.asarray(state.method_state.covariance["gain"][0]),
                                float(phantom_task.hyper.sigma2["gain"]) * np.eye(10), rtol=1e-6)
 
 
@@ -248,9 +267,9 @@ def test_the_optimizer_on_the_tasks_rollouts_is_the_iteration(dwell_task, method
         np.testing.assert_allclose(np.asarray(told.mean[g]), np.asarray(new.theta[g]), rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(np.asarray(told.elites.samples[g]), np.asarray(new.elites.samples[g]), rtol=1e-5, atol=1e-5)
         if method == "pi2-cma":
-            np.testing.assert_allclose(np.asarray(told.covariance[g]), np.asarray(new.covariance[g]), rtol=1e-4, atol=1e-7)
-            assert not np.allclose(np.asarray(new.covariance[g]), np.asarray(state.covariance[g]))
-    assert (new.covariance is None) == (method != "pi2-cma")
+            np.testing.assert_allclose(np.asarray(told.method_state.covariance[g]), np.asarray(new.method_state.covariance[g]), rtol=1e-4, atol=1e-7)
+            assert not np.allclose(np.asarray(new.method_state.covariance[g]), np.asarray(state.method_state.covariance[g]))
+    assert (new.method_state == ()) == (method != "pi2-cma")
     # and the next iteration samples with the adapted covariance
     if method == "pi2-cma":
         again = it.rollout_samples(task, new, key)
@@ -261,11 +280,11 @@ def test_the_optimizer_on_the_tasks_rollouts_is_the_iteration(dwell_task, method
 
 # the command line and checkpoints
 
-def test_an_unknown_optimizer_is_one_line_and_exit_2(capsys):
+def test_an_unknown_method_is_one_line_and_exit_2(capsys):
     from pi2jax import train
 
     try:
-        code = train.main(["--task", "phantom_viapoint", "--optimizer", "bogus"])
+        code = train.main(["--task", "phantom_viapoint", "--method", "bogus"])
     except SystemExit as exit_:
         code = exit_.code
     err = capsys.readouterr().err
@@ -278,20 +297,20 @@ def test_a_checkpoint_keeps_the_covariance(phantom_task, tmp_path):
 
     key = np.array([1, 2], np.uint32)
     cma = jax.device_get(it.init(with_method(phantom_task, "pi2-cma")))
-    cma = cma._replace(covariance={g: c * 0.5 + 0.01 for g, c in cma.covariance.items()})
+    cma = cma._replace(method_state=CMAState({g: c * 0.5 + 0.01 for g, c in cma.method_state.covariance.items()}))
     snaps = {0: {"q": np.ones((3, 2)), "q_d": np.zeros((3, 2)), "kp": np.ones((3, 2)), "sites": np.zeros((3, 1, 3))}}
     common = dict(config={"task": "x"}, key=key, next_call=2, n_failed=0, snapshots=snaps)
     checkpoint.save(tmp_path, state=cma, **common)
     ck = checkpoint.load(tmp_path, expect=checkpoint.expected_members(cma, key))
     for g in GROUPS:
-        np.testing.assert_array_equal(ck["state"]["covariance"][g], cma.covariance[g])
+        np.testing.assert_array_equal(ck["state"]["method_state"]["covariance"][g], cma.method_state.covariance[g])
     # a checkpoint of a PI² run has none, and one that lacks it does not fit a pi2-cma run
     plain = jax.device_get(it.init(phantom_task))
     checkpoint.save(tmp_path, state=plain, **common)
     ck = checkpoint.load(tmp_path, expect=checkpoint.expected_members(plain, key))
-    assert ck["state"]["covariance"] is None
+    assert "method_state" not in ck["state"]
     assert not any(name.startswith("covariance") for name in checkpoint.expected_members(plain, key))
-    with pytest.raises(ValueError, match="lacks member covariance_gain; the checkpoint does not fit") as err:
+    with pytest.raises(ValueError, match="lacks member method_state_covariance_gain; the checkpoint does not fit") as err:
         checkpoint.load(tmp_path, expect=checkpoint.expected_members(cma, key))
     assert "\n" not in str(err.value)
 
@@ -308,14 +327,15 @@ def test_a_resumed_pi2_cma_run_is_the_uninterrupted_run(tmp_path, capsys):
 
     straight, split = tmp_path / "straight", tmp_path / "split"
     common = ["--task", "examples.planar_dwell:make_task", "--rollouts", "4", "--elites", "1", "--seed", "2",
-              "--optimizer", "pi2-cma", "--no-plots"]
+              "--method", "pi2-cma", "--no-plots"]
     assert train.main([*common, "--updates", "4", "--out", str(straight)]) == 0
     assert train.main([*common, "--updates", "2", "--out", str(split)]) == 0
     ck = checkpoint.load(split)
-    assert ck["config"]["optimizer"] == "pi2-cma" and ck["state"]["covariance"]["traj"].shape == (2, 8, 8)
-    assert not np.allclose(ck["state"]["covariance"]["traj"][0], ck["state"]["covariance"]["traj"][0][0, 0] * np.eye(8))
+    covariance = ck["state"]["method_state"]["covariance"]
+    assert ck["config"]["method"] == "pi2-cma" and covariance["traj"].shape == (2, 8, 8)
+    assert not np.allclose(covariance["traj"][0], covariance["traj"][0][0, 0] * np.eye(8))
     capsys.readouterr()
-    assert train.main(["--resume", str(split), "--optimizer", "pi2", "--no-plots"]) == 2
+    assert train.main(["--resume", str(split), "--method", "pi2", "--no-plots"]) == 2
     err = capsys.readouterr().err
     assert "holds a run with optimizer = 'pi2-cma', not 'pi2'" in err and len(err.strip().splitlines()) == 1
     assert train.main(["--resume", str(split), "--task", "examples.planar_dwell:make_task", "--updates", "4",

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pi2jax import dmp
+from pi2jax.display import ObjectAngle, SuccessTerm
 from pi2jax.robot_files import robot_path
 from pi2jax.task import Task
 from pi2jax.tasks import build, mjcf
@@ -68,15 +69,19 @@ def make_task(n_rollouts: int = 5, n_elite: int = 5, n_basis: int = 10, n_basis_
     start, goal = mjcf.keyframe(xml, "start", JOINTS), mjcf.keyframe(xml, "goal", JOINTS)
     n = 1000  # 2.0 s
     default = mjcf.custom_numeric(xml, "default_gains")  # the model's default K_P per joint [Nm/rad]
+    door_qpos = mjcf.joint_qpos_index(xml, "door")
     task = build.make(
         name="cbi_door", xml=xml, joints=JOINTS, sites=(), demo=np.asarray(dmp.minimum_jerk(start, goal, n, dt).q), dt=dt,
         cost_fn=cost, components=("gain", "door"), summary_fn=summary,
-        cost={"door_qpos": np.int32(mjcf.joint_qpos_index(xml, "door")), "psi_max": PSI_MAX,
+        cost={"door_qpos": np.int32(door_qpos), "psi_max": PSI_MAX,
               "w_door": 1e4, "w_gain": 1.0 / n},
         initial_gains=np.maximum(default / 10.0, K_MIN), k_min=K_MIN, k_max=K_MAX,
         sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain, gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite,
         n_basis=n_basis, n_basis_gain=n_basis_gain, noise_per_step=noise_per_step,
         start_qpos=mjcf.keyframe_qpos(xml, "start"),
     )
-    return task.replace_info(snapshots=(0, 6), figures=("trajectories", "gain_schedules", "object_angle"))
+    door = ObjectAngle("door", door_qpos, PSI_MAX, DOOR_MOVES, ylabel="door angle $\\psi$ [rad]",
+                       threshold_label="$\\psi_{max}$ (success)", increasing_only=True)
+    return task.replace_info(snapshots=(0, 6), figures=("trajectories", "gain_schedules", "object_angle"),
+                             display=(door, SuccessTerm("door")))
 

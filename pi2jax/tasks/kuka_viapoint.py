@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from pi2jax import dmp
+from pi2jax.display import ViaPoints
 from pi2jax.robot_files import robot_path
 from pi2jax.task import Task
 from pi2jax.tasks import build, mjcf
@@ -130,14 +131,16 @@ def make_task(n_rollouts: int = 4, n_elite: int = 2, n_basis: int = 10, n_basis_
     dt, n = 0.002, 500
     xml = model_with_gravity_compensation(float(gravity_compensation), xml)
     start, goal = mjcf.keyframe(xml, "start", JOINTS), mjcf.keyframe(xml, "goal", JOINTS)
+    via_step = round(VIA_TIME / dt)
     task = build.make(
         name="kuka_viapoint", xml=xml, joints=JOINTS, sites=("ee",),
         demo=np.asarray(dmp.minimum_jerk(start, goal, n, dt).q), dt=dt,
         cost_fn=cost, components=("via", "gain", "acc"), summary_fn=summary,
-        cost={"via_step": np.int32(round(VIA_TIME / dt)), "via_point": VIA_POINT,
+        cost={"via_step": np.int32(via_step), "via_point": VIA_POINT,
               "w_via": 2000.0, "w_gain": 1.0 / n, "w_acc": 1.0 / n, **_pose_numbers(xml, goal)},
         initial_gains=INITIAL_GAINS, k_min=K_MIN, k_max=K_MAX, sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain,
         gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite, n_basis=n_basis, n_basis_gain=n_basis_gain,
         noise_per_step=noise_per_step,
     )
-    return task.replace_info(snapshots=(0, 30), figures=("end_effector_paths", "gain_schedules", "trajectories"))
+    return task.replace_info(snapshots=(0, 30), figures=("end_effector_paths", "gain_schedules", "trajectories"),
+                             display=(ViaPoints(times=(via_step * dt,), positions=(VIA_POINT,)),))

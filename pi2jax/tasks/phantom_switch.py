@@ -12,6 +12,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from pi2jax.display import ObjectAngle, SuccessTerm
 from pi2jax.robot_files import robot_path
 from pi2jax.task import Task
 from pi2jax.tasks import build, mjcf
@@ -61,14 +62,18 @@ def make_task(n_rollouts: int = 4, n_elite: int = 4, n_basis: int = 20, n_basis_
     xml = str(xml or robot_path("phantom_switch.xml"))
     demo = filtered_demonstration(dt=dt)
     n = demo.shape[0]
+    switch_qpos = mjcf.joint_qpos_index(xml, "switch")
+    threshold = float(mjcf.custom_numeric(xml, "switch_threshold")[0])
     task = build.make(
         name="phantom_switch", xml=xml, joints=JOINTS, sites=("ee",), demo=demo, dt=dt,
         cost_fn=cost, components=("gain", "switch"), summary_fn=summary,
-        cost={"switch_qpos": np.int32(mjcf.joint_qpos_index(xml, "switch")),
-              "threshold": float(mjcf.custom_numeric(xml, "switch_threshold")[0]),
+        cost={"switch_qpos": np.int32(switch_qpos), "threshold": threshold,
               "margin": margin, "w_switch": 500.0, "w_gain": 1.0 / n},
         initial_gains=K_MIN, k_min=K_MIN, k_max=K_MAX, sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain,
         gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite, n_basis=n_basis, n_basis_gain=n_basis_gain,
         noise_per_step=noise_per_step,
     )
-    return task.replace_info(snapshots=(0, 4, 30), figures=("gain_schedules", "trajectories", "object_angle"))
+    lever = ObjectAngle("lever", switch_qpos, threshold, LEVER_MOVES, ylabel="lever angle [rad]",
+                        threshold_label="switch threshold")
+    return task.replace_info(snapshots=(0, 4, 30), figures=("gain_schedules", "trajectories", "object_angle"),
+                             display=(lever, SuccessTerm("switch")))

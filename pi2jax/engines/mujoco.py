@@ -32,24 +32,39 @@ import mujoco.rollout
 import numpy as np
 
 from pi2jax.control import pd_torque
-from pi2jax.names import ENGINES
+from pi2jax.engines.base import Engine
 from pi2jax.model_source import describe, open_spec
 from pi2jax.rollout import Plan, Record, Wiring
 
 
 @dataclass(frozen=True)
-class NativeEngine:
-    """Static, hashable description of a native engine: the MJCF file (or text), the wiring, the threads (0: all cores)."""
+class MuJoCo(Engine):
+    """MuJoCo's C engine: the MJCF file (or text), the wiring, the threads (0: all cores).
+    Static and hashable; not differentiable, not exportable (a host callback), threaded by
+    itself (no sharding)."""
 
     model_file: str
     wiring: Wiring
     n_threads: int = 0
 
+    name = "mujoco"
+
+    @classmethod
+    def for_task(cls, task) -> MuJoCo:
+        if not task.info.model_file:
+            raise ValueError(f"task {task.info.name} has no model_file for the mujoco engine")
+        engine = cls(task.info.model_file, task.spec.wiring)
+        pd_actuator_model(engine)  # build it now, outside jit, so that a bad model fails here
+        return engine
+
+    def roll_out(self, task, plan: Plan) -> Record:
+        return native_rollout(self, task.data, plan, task.hyper.tau_limit)
+
 
 class PDActuatorModel:
     """The compiled PD-actuator model, its thread pool and where things are in its state vector."""
 
-    def __init__(self, engine: NativeEngine):
+    def __init__(self, engine: MuJoCo):
         w = engine.wiring
         if w.feedforward != "none" or w.n_substeps != 1:
             raise ValueError("the mujoco engine needs feedforward 'none' and one physics step per control step")
@@ -147,26 +162,12 @@ class PDActuatorModel:
 
 
 @functools.lru_cache(maxsize=16)
-def pd_actuator_model(engine: NativeEngine) -> PDActuatorModel:
+def pd_actuator_model(engine: MuJoCo) -> PDActuatorModel:
     """The engine's model and thread pool, built once per process."""
     return PDActuatorModel(engine)
 
 
-def use_engine(task, name: str):
-    """The task with its roll-outs run by ``name``: "mjx" (default; differentiable, accelerators) or
-    "mujoco" (MuJoCo's C engine on all CPU cores). Raises ValueError (one line) if the task cannot use it."""
-    if name not in ENGINES:
-        raise ValueError(f"unknown engine {name!r}; known engines: {', '.join(ENGINES)}")
-    if name == "mjx":
-        return task.replace(spec=task.spec.replace(engine="mjx"))
-    if not task.info.model_file:
-        raise ValueError(f"task {task.info.name} has no model_file for the mujoco engine")
-    engine = NativeEngine(task.info.model_file, task.spec.wiring)
-    pd_actuator_model(engine)  # build it now, outside jit, so that a bad model fails here
-    return task.replace(spec=task.spec.replace(engine=engine))
-
-
-def native_rollout(engine: NativeEngine, data, plan: Plan, tau_limit: jax.Array) -> Record:
+def native_rollout(engine: MuJoCo, data, plan: Plan, tau_limit: jax.Array) -> Record:
     """The same roll-out as :func:`pi2jax.rollout.rollout`, run by MuJoCo's C engine (vmappable, jittable).
 
     data: ``mjx.Data`` at the start state (qpos, qvel, time, qacc_warmstart are used); plan: (N, D) each;

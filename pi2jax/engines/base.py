@@ -1,0 +1,54 @@
+"""The interface of a physics engine: one plan in, one :class:`pi2jax.rollout.Record` out.
+
+An engine is a frozen, hashable dataclass (static: the task's ``spec.engine``, part of a compiled
+function's identity). It says what it supports as class attributes, and maps a per-sample
+function over a batch in its own way (:meth:`Engine.batched`): MJX splits the batch over the
+JAX devices, MuJoCo's C engine threads by itself. Nothing outside an engine's file tests an
+engine's name: callers read these attributes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import jax
+
+from pi2jax.rollout import Plan, Record
+
+
+@dataclass(frozen=True)
+class Engine:
+    """What runs the roll-outs of a task.
+
+    shards: a batch may be split over JAX devices with ``shard_map`` (a mesh is worth making);
+    exports: a compiled iteration with this engine may be kept with ``jax.export``
+    (:mod:`pi2jax.exported`; a host callback cannot be); differentiable: ``jax.grad`` flows
+    through :meth:`roll_out`.
+    """
+
+    name: ClassVar[str] = ""
+    shards: ClassVar[bool] = False
+    exports: ClassVar[bool] = False
+    differentiable: ClassVar[bool] = False
+
+    @classmethod
+    def for_task(cls, task) -> Engine:
+        """The engine for ``task``; ValueError (one line) if the task cannot use it. Called
+        outside jit when a task is switched to this engine, so a bad model fails there."""
+        return cls()
+
+    def roll_out(self, task, plan: Plan) -> Record:
+        """The PD law of Eq. 20 along ``plan`` ((N, D) each) from the task's start state
+        (``task.data``), with the task's model and torque limits. Pure and vmappable."""
+        raise NotImplementedError
+
+    def batched(self, fn, mesh: jax.sharding.Mesh | None = None):
+        """``fn(task, sample)`` mapped over the leading axis of ``sample``: ``jax.vmap``, split
+        over ``mesh`` when the engine shards and a mesh is given."""
+        batch = jax.vmap(fn, in_axes=(None, 0))
+        if mesh is not None and self.shards:
+            from pi2jax.sharding import shard_rollouts
+
+            batch = shard_rollouts(batch, mesh)
+        return batch
