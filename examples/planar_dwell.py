@@ -96,15 +96,15 @@ def make_task(n_rollouts: int = 6, n_elite: int = 2, duration: float = 1.0, sigm
     dt = 0.004
     n = build.n_steps(duration, dt, "planar_dwell")  # a one-line error for a bad duration
     task = build.make(
-        name="planar_dwell", xml=MJCF, joints=JOINTS, sites=("tip",),
-        start=START, goal=GOAL, duration=duration, dt=dt,
-        cost_fn=cost, components=("dwell", "gain", "acc", "rest"), summary_fn=summary,
-        cost={"dwell_start": DWELL[0], "dwell_end": DWELL[1], "target": TARGET,
-              "goal": GOAL,
-              "w_dwell": 100.0, "w_gain": 1.0 / n, "w_acc": 0.2 / n, "w_goal": 20.0, "w_rest": 1.0},
-        initial_gains=10.0, k_min=1.0, k_max=80.0,
-        sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain, gamma=gamma,
-        n_rollouts=n_rollouts, n_elite=n_elite, n_basis=8, n_basis_gain=8,
+        name="planar_dwell",
+        model=build.Model(MJCF, JOINTS, sites=("tip",)),
+        motion=build.Motion(dt, start=START, goal=GOAL, duration=duration, n_basis=8),
+        gains=build.Gains(initial=10.0, k_min=1.0, k_max=80.0, n_basis=8),
+        cost=build.Cost(cost, {"dwell_start": DWELL[0], "dwell_end": DWELL[1], "target": TARGET,
+                               "goal": GOAL, "w_dwell": 100.0, "w_gain": 1.0 / n, "w_acc": 0.2 / n,
+                               "w_goal": 20.0, "w_rest": 1.0},
+                        components=("dwell", "gain", "acc", "rest"), summary_fn=summary),
+        exploration=build.Exploration(sigma2_traj, sigma2_gain, gamma, n_rollouts, n_elite=n_elite),
     )
     return task.replace_info(snapshots=(0, 10), figures=("trajectories", "end_effector_paths"))
 

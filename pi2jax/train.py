@@ -28,24 +28,29 @@ from typing import NamedTuple
 from pi2jax import cli, distributed, rundir
 from pi2jax.engines import ENGINES
 from pi2jax.methods import METHODS
+from pi2jax.run_config import BOUNDS, ConfigError, RunConfig
 from pi2jax.tasks import TASKS, factory
 
 PROG = "python -m pi2jax.train"
 OUTPUTS = ("history.csv", "policy.npz", "summary.json", "learning_curve.png")
-CONFIG = ("task", "seed", "seeds", "n_rollouts", "n_elite", "bound_gain_weights", "engine",
-          "updates", "method")  # what a checkpoint's run is, checked on --resume
+FLAGS = {"task": "--task", "seed": "--seed", "seeds": "--seeds", "n_rollouts": "--rollouts",
+         "n_elite": "--elites", "bound_gain_weights": "--bound-gain-weights", "engine": "--engine",
+         "updates": "--updates", "method": "--method"}  # RunConfig's field: the flag that sets it
 
 
 def parser() -> argparse.ArgumentParser:
     p = cli.Parser(prog=PROG, description="Learn a trajectory and gain schedule with PI² (Buchli et al. 2011).")
     p.add_argument("--task", help=f"one of: {', '.join(sorted(TASKS))}, or module.path:function returning a Task "
                                   "(with --resume: taken from the run)")
-    p.add_argument("--updates", type=cli.bounded_int(1), default=None, help="PI² updates (default 100; with --resume: the run's)")
-    p.add_argument("--rollouts", type=cli.bounded_int(2), default=None, help="new noisy roll-outs per update (default: the task's)")
-    p.add_argument("--elites", type=cli.bounded_int(0), default=None,
+    p.add_argument("--updates", type=cli.bounded_int(*BOUNDS["updates"]), default=None,
+                   help="PI² updates (default 100; with --resume: the run's)")
+    p.add_argument("--rollouts", type=cli.bounded_int(*BOUNDS["n_rollouts"]), default=None,
+                   help="new noisy roll-outs per update (default: the task's)")
+    p.add_argument("--elites", type=cli.bounded_int(*BOUNDS["n_elite"]), default=None,
                    help="best roll-outs of the previous update reused in each update (default: the task's)")
-    p.add_argument("--seed", type=cli.bounded_int(0, 2**32 - 1), default=None, help="PRNG seed (default 0)")
-    p.add_argument("--seeds", type=cli.bounded_int(1, 4096), default=None,
+    p.add_argument("--seed", type=cli.bounded_int(*BOUNDS["seed"]), default=None,
+                   help="PRNG seed (default 0)")
+    p.add_argument("--seeds", type=cli.bounded_int(*BOUNDS["seeds"]), default=None,
                    help="train S independent learners, seeds SEED..SEED+S-1, in one compiled function (default 1)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/TASK)")
     p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
@@ -165,7 +170,7 @@ def _holds_run(out: Path) -> bool:
 
 
 def _new_run(args):
-    """Settings and directory of a new run; ValueError (one line) for anything that keeps it from
+    """Config and directory of a new run; ValueError (one line) for anything that keeps it from
     starting. Writes nothing (the task's module is imported: the user named it)."""
     if args.task is None:
         raise ValueError("the following arguments are required: --task (or --resume DIR)")
@@ -175,74 +180,56 @@ def _new_run(args):
         raise ValueError(f"--out {out} exists and is not a directory")
     if out.is_dir() and _holds_run(out) and not args.overwrite and distributed.is_main():
         raise ValueError(f"{out} already holds a run; pass --resume {out}, --overwrite or another --out")
-    seed, seeds = args.seed or 0, args.seeds or 1
-    if seed + seeds - 1 > 2**32 - 1:
-        raise ValueError(f"--seed {seed} with --seeds {seeds} goes past the largest seed, 4294967295")
-    settings = {"task": args.task, "seed": seed, "seeds": seeds, "n_rollouts": args.rollouts,
-                "n_elite": args.elites, "bound_gain_weights": bool(args.bound_gain_weights),
-                "engine": args.engine or "mjx", "updates": args.updates or 100,
-                "method": args.method or "pi2"}
-    return settings, out
+    try:
+        config = RunConfig(**{k: v for k, v in _given(args).items() if v is not None})
+    except ConfigError as err:  # the flags' own bounds are argparse's: a rule between two of them
+        raise ValueError(f"{FLAGS[err.field]} {err.value}: {err.rule}") from None
+    return config, out
 
 
-def _check_config(cfg: dict, path) -> None:
-    """One-line ValueError unless a checkpoint's config names a run this CLI can make."""
-    def is_int(lo, hi=None):
-        return lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= lo and (hi is None or v <= hi)
-
-    kinds = {"task": lambda v: isinstance(v, str) and v != "", "seed": is_int(0, 2**32 - 1),
-             "seeds": is_int(1, 4096), "n_rollouts": is_int(2), "n_elite": is_int(0),
-             "bound_gain_weights": lambda v: isinstance(v, bool), "engine": ENGINES.knows,
-             "updates": is_int(1), "method": METHODS.knows}
-    for name, ok in kinds.items():
-        if name not in cfg:
-            raise ValueError(f"{path}: its config lacks {name!r}")
-        if not ok(cfg[name]):
-            raise ValueError(f"{path}: its config has {name} = {cfg[name]!r}, which no run has")
+def _given(args) -> dict:
+    """{RunConfig field: what its flag was given, None where it was not}."""
+    return {name: getattr(args, flag[2:].replace("-", "_")) for name, flag in FLAGS.items()}
 
 
-def _resume(args, meta: dict, out: Path) -> dict:
-    """Settings of the run in ``out`` (from its checkpoint's ``meta``) checked against what was
+def _resume(args, meta: dict, out: Path) -> RunConfig:
+    """Config of the run in ``out`` (from its checkpoint's ``meta``) checked against what was
     given: the same settings, an ``--updates`` it can reach, a task that may be imported.
     ValueError (one line) otherwise; nothing read but the meta, nothing written."""
     from pi2jax import checkpoint
 
     path = out / checkpoint.FILE
-    cfg = {"seeds": 1, "method": "pi2", **meta["config"]}  # runs from before methods were PI²
-    if "optimizer" in cfg:  # the method's key in checkpoints before it was called so
-        cfg["method"] = cfg.pop("optimizer")
-    _check_config(cfg, path)
-    per = (lambda v: isinstance(v, list) and len(v) == cfg["seeds"]) if cfg["seeds"] > 1 \
+    cfg = RunConfig.from_json(meta["config"], where=str(path), built=True)
+    per = (lambda v: isinstance(v, list) and len(v) == cfg.seeds) if cfg.seeds > 1 \
         else (lambda v: isinstance(v, int))
-    if meta.get("per_learner", False) != (cfg["seeds"] > 1) or not (
-            per(meta["n_failed"]) and per(meta.get("skipped", [0] * cfg["seeds"] if cfg["seeds"] > 1 else 0))
-            and (cfg["seeds"] == 1 or len(meta["snapshots"]) == cfg["seeds"])):
-        raise ValueError(f"{path}: its learners do not match its config's seeds = {cfg['seeds']}")
-    given = {"task": args.task, "seed": args.seed, "seeds": args.seeds, "n_rollouts": args.rollouts,
-             "n_elite": args.elites, "bound_gain_weights": args.bound_gain_weights, "engine": args.engine,
-             "method": args.method}
-    for name, value in given.items():
-        if value is not None and value != cfg[name]:
-            raise ValueError(f"--resume {out} holds a run with {name} = {cfg[name]!r}, not {value!r}")
-    settings = {**cfg, "updates": args.updates or cfg["updates"]}
+    if meta.get("per_learner", False) != (cfg.seeds > 1) or not (
+            per(meta["n_failed"]) and per(meta.get("skipped", [0] * cfg.seeds if cfg.seeds > 1 else 0))
+            and (cfg.seeds == 1 or len(meta["snapshots"]) == cfg.seeds)):
+        raise ValueError(f"{path}: its learners do not match its config's seeds = {cfg.seeds}")
+    for name, value in _given(args).items():
+        held = getattr(cfg, name)
+        if name != "updates" and value is not None and value != held:
+            raise ValueError(f"--resume {out} holds a run with {name} = {held!r}, not {value!r}")
+    config = cfg.replace(updates=args.updates or cfg.updates)
     done = meta["next_call"]
-    if settings["updates"] < done:
+    if config.updates < done:
         raise ValueError(f"--resume {out} has made {done} updates already; pass --updates {done} "
                          f"(its final files again) or more")
-    if cfg["task"] not in TASKS and args.task is None:
-        raise ValueError(f"the run in {out} is of task {cfg['task']!r}, which is not built in; pass "
-                         f"--task {cfg['task']} to import its module")
-    return settings
+    if cfg.task not in TASKS and args.task is None:
+        raise ValueError(f"the run in {out} is of task {cfg.task!r}, which is not built in; pass "
+                         f"--task {cfg.task} to import its module")
+    return config
 
 
-def _build_task(settings):
+def _build_task(config: RunConfig):
     """The configured task; ValueError (one line) for anything that keeps it from being built."""
     from pi2jax.engines import use_engine
     from pi2jax.methods import with_method
     from pi2jax.tasks import accepts, contract, make_task
 
-    name = settings["task"]
-    overrides = {k: settings[k] for k in ("n_rollouts", "n_elite") if settings[k] is not None}
+    name = config.task
+    given = {k: getattr(config, k) for k in ("n_rollouts", "n_elite")}
+    overrides = {k: v for k, v in given.items() if v is not None}
     for k, flag in (("n_rollouts", "--rollouts"), ("n_elite", "--elites")):
         if k in overrides and not accepts(name, k):
             raise ValueError(f"task {name!r} takes no {k}, so {flag} cannot be set")
@@ -253,9 +240,9 @@ def _build_task(settings):
     except Exception as err:  # a user's task function failed: say where, in one line
         raise ValueError(f"task {name!r} failed to build: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}") from None
     task = contract.check(task)  # a user's task built without tasks.build.make: its costs' shapes
-    if settings["bound_gain_weights"]:
+    if config.bound_gain_weights:
         task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
-    return use_engine(with_method(task, settings["method"]), settings["engine"])
+    return use_engine(with_method(task, config.method), config.engine)
 
 
 def _runtime_info(mesh, engine) -> dict:
@@ -305,7 +292,7 @@ def _check_runtime(saved, now: dict, out: Path, what: str = "roll-outs") -> None
               "its resumed run may differ from an uninterrupted one", file=sys.stderr)
 
 
-def _initial_state(task, settings, out, resuming: bool):
+def _initial_state(task, config: RunConfig, out, resuming: bool):
     """(state, key, checkpoint) of a new run (checkpoint None), or of the run in ``out`` read from
     its checkpoint, checked against the task as configured before any array is read; ValueError
     (one line) when it does not fit."""
@@ -315,12 +302,12 @@ def _initial_state(task, settings, out, resuming: bool):
     from pi2jax import checkpoint
     from pi2jax import iteration as it
 
-    n_seeds = settings["seeds"]
+    n_seeds = config.seeds
     batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
     if batched:
-        fresh, key = it.init_seeds(task, n_seeds), it.seed_keys(settings["seed"], n_seeds)
+        fresh, key = it.init_seeds(task, n_seeds), it.seed_keys(config.seed, n_seeds)
     else:
-        fresh, key = it.init(task), jax.random.PRNGKey(settings["seed"])
+        fresh, key = it.init(task), jax.random.PRNGKey(config.seed)
     if not resuming:
         return fresh, key, None
     n, d = task.spec.dmp.n_steps, task.spec.dmp.n_dofs
@@ -395,7 +382,7 @@ def _main(argv, signals: _Signals) -> int:
         setup = distributed.from_args(args)
         cli.setup_cpu()
         if args.resume is None:
-            settings, out = _new_run(args)
+            config, out = _new_run(args)
         else:
             out = args.resume
             if args.out is not None and args.out != args.resume:
@@ -411,7 +398,7 @@ def _main(argv, signals: _Signals) -> int:
         with signals.held():
             lock[0].acquire()
         with distributed.quiet():  # processes other than 0 print no progress
-            code = _locked(args, signals, out, lock, settings if args.resume is None else None)
+            code = _locked(args, signals, out, lock, config if args.resume is None else None)
     except ValueError as err:  # rundir.Busy among them
         code = distributed.lost_peer(err, PROG) or _error(str(err))
     except OSError as err:
@@ -421,13 +408,14 @@ def _main(argv, signals: _Signals) -> int:
     return code
 
 
-def _locked(args, signals: _Signals, out: Path, lock: list, settings) -> int:
-    """The run, its directory locked (``lock[0]``, replaced when --overwrite moves a run aside)."""
+def _locked(args, signals: _Signals, out: Path, lock: list, config: RunConfig | None) -> int:
+    """The run, its directory locked (``lock[0]``, replaced when --overwrite moves a run aside);
+    ``config`` None: the run in ``out`` resumed."""
     from pi2jax import _runtime, checkpoint
 
-    if settings is None:  # --resume: the checkpoint read under the lock
+    if config is None:  # --resume: the checkpoint read under the lock
         meta = checkpoint.read_meta(out)
-        settings = _resume(args, meta, out)
+        config = _resume(args, meta, out)
         signals.then = f"; continue with --resume {out}"
     elif distributed.is_main() and _holds_run(out):  # a run appeared after the first look, or --overwrite
         if not args.overwrite:
@@ -449,15 +437,14 @@ def _locked(args, signals: _Signals, out: Path, lock: list, settings) -> int:
     Recorder = distributed.recorder_class()  # elsewhere than process 0: one that writes nothing
 
     try:
-        task = _build_task(settings)
+        task = _build_task(config)
     except FileNotFoundError as err:
         return _error(str(err))
     spec, info = task.spec, task.info
-    settings |= {"n_rollouts": spec.n_rollouts, "n_elite": spec.n_elite}
-    config = {k: settings[k] for k in CONFIG}
-    updates, n_seeds = settings["updates"], settings["seeds"]
+    config = config.replace(n_rollouts=int(spec.n_rollouts), n_elite=int(spec.n_elite))  # the task's
+    updates, n_seeds = config.updates, config.seeds
     batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
-    seeds = [settings["seed"] + s for s in range(n_seeds)]
+    seeds = [config.seed + s for s in range(n_seeds)]
     # One learner: its roll-outs split over the devices; S learners: the learners split over them.
     mesh = distributed.mesh(n_seeds if batched else spec.n_rollouts + 1) if spec.engine.shards else None
     runtime = _runtime_info(mesh, spec.engine)
@@ -465,14 +452,14 @@ def _locked(args, signals: _Signals, out: Path, lock: list, settings) -> int:
         _check_runtime(meta.get("runtime"), runtime, out, "learners" if batched else "roll-outs")
 
     t_start = time.perf_counter()
-    state, key, ck = _initial_state(task, settings, out, args.resume is not None)
+    state, key, ck = _initial_state(task, config, out, args.resume is not None)
     rec = Recorder(out, seeds, n_rollouts=spec.n_rollouts, updates=updates,
                    snapshot_at=info.snapshots, resume=ck)
     try:
         with signals.held():
             rec.make_dirs()
             rec.open_histories()
-        run = _Run(args, signals, out, task, settings, config, runtime, mesh, rec, export_dir)
+        run = _Run(args, signals, out, task, config, runtime, mesh, rec, export_dir)
         return _train(run, state, key, t_start)
     finally:
         rec.close_histories()
@@ -484,8 +471,7 @@ class _Run(NamedTuple):
     signals: _Signals
     out: Path           # the run's directory
     task: object        # pi2jax.task.Task
-    settings: dict      # the run's settings: its task, seeds, updates, engine, ...
-    config: dict        # the part of them a checkpoint keeps (CONFIG)
+    config: RunConfig   # the run's settings, its task's n_rollouts and n_elite in (a checkpoint's)
     runtime: dict       # what a resume must find again: devices, processes, engine
     mesh: object        # the devices the roll-outs or learners split over, or None
     rec: object         # the recorder: pi2jax.recorder.Recorder, or one writing nothing
@@ -499,10 +485,10 @@ def _train(run: _Run, state, key, t_start: float) -> int:
 
     from pi2jax import iteration as it
 
-    args, signals, out, task, settings = run.args, run.signals, run.out, run.task, run.settings
-    config, runtime, mesh, rec = run.config, run.runtime, run.mesh, run.rec
+    args, signals, out, task, config = run.args, run.signals, run.out, run.task, run.config
+    runtime, mesh, rec = run.runtime, run.mesh, run.rec
     spec, info = task.spec, task.info
-    updates, n_seeds = settings["updates"], settings["seeds"]
+    updates, n_seeds = config.updates, config.seeds
     batched = n_seeds > 1
     seeds = rec.seeds
     start = rec.start
@@ -516,13 +502,13 @@ def _train(run: _Run, state, key, t_start: float) -> int:
     devices = f"{mesh.size} devices" if mesh is not None else "1 device" if spec.engine.shards else "its own threads"
     resumed = "" if args.resume is None else f", resumed at update {start}"
     learners = f", {n_seeds} seeds ({seeds[0]}-{seeds[-1]})" if batched else ""
-    method = "" if settings["method"] == "pi2" else f", {settings['method']}"
+    method = "" if config.method == "pi2" else f", {config.method}"
     print(f"{info.name}{method}: K = {spec.n_rollouts} new + {spec.n_elite} elite roll-outs, N = {spec.dmp.n_steps} steps, "
-          f"{updates} updates{learners}, {settings['engine']} ({devices}){resumed}; compiled in {compile_s:.1f} s"
+          f"{updates} updates{learners}, {config.engine} ({devices}){resumed}; compiled in {compile_s:.1f} s"
           f"{' (lowered iteration from the cache)' if step.from_export else ''}", file=sys.stderr)
 
     def save_checkpoint(next_call):
-        rec.save_checkpoint(config=config, state=jax.device_get(state), key=key,
+        rec.save_checkpoint(config=config.to_json(), state=jax.device_get(state), key=key,
                             next_call=next_call, runtime=runtime)
 
     # Call u reports the noiseless roll-out of the policy it starts from (theta after u updates) and
@@ -560,7 +546,7 @@ def _train(run: _Run, state, key, t_start: float) -> int:
 
     # The final writes, under the same handling: a signal now waits for them to be finished.
     summary = rec.finish(task, jax.device_get(state.theta), compile_s=compile_s, updates_s=train_s,
-                         task_ref=settings["task"])
+                         task_ref=config.task)
     if not args.no_plots:
         _figures(rec, task, rec.snapshots)
     shown = {k: v for k, v in summary.items() if not batched or k.endswith("_median")}

@@ -49,12 +49,13 @@ def lid_cost(record, plan, c, dt):
 def lid_task():
     """A task of the user's own, with the lid's angle declared for its figures."""
     lid_qpos = mjcf.joint_qpos_index(MJCF, "lid")
-    task = build.make(name="lid_task", xml=MJCF, joints=("arm",), sites=("tip",), start=(0.0,),
-                      goal=(0.8,), duration=N * DT, dt=DT, cost_fn=lid_cost,
-                      cost={"lid_qpos": np.int32(lid_qpos), "threshold": THRESHOLD,
-                            "w_lid": 100.0, "w_gain": 1.0 / N},
-                      initial_gains=5.0, k_min=1.0, k_max=50.0, sigma2_traj=1.0,
-                      sigma2_gain=1.0, gamma=0.9, n_rollouts=4)
+    task = build.make(name="lid_task", model=build.Model(MJCF, ("arm",), sites=("tip",)),
+                      motion=build.Motion(DT, start=(0.0,), goal=(0.8,), duration=N * DT),
+                      gains=build.Gains(initial=5.0, k_min=1.0, k_max=50.0),
+                      cost=build.Cost(lid_cost, {"lid_qpos": np.int32(lid_qpos), "threshold": THRESHOLD,
+                                                 "w_lid": 100.0, "w_gain": 1.0 / N}),
+                      exploration=build.Exploration(sigma2_traj=1.0, sigma2_gain=1.0, gamma=0.9,
+                                                    n_rollouts=4))
     lid = ObjectAngle("lid", lid_qpos, THRESHOLD, 0.01, ylabel="lid angle [rad]",
                       threshold_label="lid open")
     return task.replace_info(figures=("trajectories", "gain_schedules", "object_angle"),

@@ -175,7 +175,7 @@ def test_vmap_over_hyperparameters_is_one_compiled_call(dwell):
     task = dwell
 
     def final_cost(sigma2_traj, key):
-        t = task.replace(hyper=task.hyper._replace(sigma2={**task.hyper.sigma2, "traj": sigma2_traj}))
+        t = task.with_hyper(sigma2={"traj": sigma2_traj})
         s, _, _ = learning.learn(t, it.init(t), key, 3)
         return it.evaluate(t, s.theta).cost
 

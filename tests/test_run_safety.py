@@ -227,9 +227,12 @@ def test_a_signal_during_compilation_stops_with_one_line_and_130(tmp_path, capsy
 
 
 def test_sigint_while_importing_in_a_real_process(tmp_path):
+    # an empty compilation cache: start-up (imports, then compiling) outlasts the 2 s below also
+    # on a fast machine, where a warm cache loads the lowered iteration in half a second
+    fresh = {**env(), "PI2JAX_CACHE_DIR": str(tmp_path / "cache")}
     proc = subprocess.Popen([sys.executable, "-m", "pi2jax.train", *COMMON, "--updates", "3", "--out",
-                             str(tmp_path / "run")], stderr=subprocess.PIPE, text=True, env=env())
-    time.sleep(2.0)  # importing JAX and MuJoCo, inside main
+                             str(tmp_path / "run")], stderr=subprocess.PIPE, text=True, env=fresh)
+    time.sleep(2.0)  # importing JAX and MuJoCo, inside main, or compiling
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and one_line(err), err

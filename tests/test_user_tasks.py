@@ -159,11 +159,16 @@ def bad_key(record, plan, cost, dt):
     return {"a": record.q[:, 0] * cost["no_such_parameter"]}, {}
 
 def make_task():
-    settings = dict(name="user", xml=planar_dwell.MJCF, joints=planar_dwell.JOINTS, sites=("tip",), start=planar_dwell.START,
-                    goal=planar_dwell.GOAL, duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, components=(),
-                    cost={"w_gain": 1.0}, initial_gains=10.0, k_min=1.0, k_max=80.0, sigma2_traj=1.0, sigma2_gain=1.0,
-                    gamma=0.9, n_rollouts=4)
-    return build.make(**{**settings, **CHANGES})
+    s = {**dict(dt=0.004, duration=1.0, cost_fn=planar_dwell.cost, components=(), cost={"w_gain": 1.0},
+                initial_gains=10.0, k_min=1.0, k_max=80.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=0.9,
+                n_rollouts=4, n_elite=0), **CHANGES}
+    return build.make(
+        name="user", model=build.Model(planar_dwell.MJCF, planar_dwell.JOINTS, sites=("tip",)),
+        motion=build.Motion(s["dt"], start=planar_dwell.START, goal=planar_dwell.GOAL, duration=s["duration"]),
+        gains=build.Gains(s["initial_gains"], s["k_min"], s["k_max"]),
+        cost=build.Cost(s["cost_fn"], s["cost"], components=s["components"]),
+        exploration=build.Exploration(s["sigma2_traj"], s["sigma2_gain"], s["gamma"], s["n_rollouts"],
+                                      n_elite=s["n_elite"]))
 """
 
 
@@ -174,9 +179,10 @@ from examples import planar_dwell
 from pi2jax.tasks import build
 def make_task():
     xml = planar_dwell.MJCF.replace({old!r}, {new!r})
-    return build.make(name="x", xml=xml, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
-                      duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={{}}, initial_gains=1.0,
-                      k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
+    return build.make(name="x", model=build.Model(xml, planar_dwell.JOINTS),
+                      motion=build.Motion(0.004, start=(0, 0), goal=(1, 1), duration=1.0),
+                      gains=build.Gains(1.0, k_min=0.0, k_max=1.0), cost=build.Cost(planar_dwell.cost, {{}}),
+                      exploration=build.Exploration(1.0, 1.0, gamma=1.0, n_rollouts=2))
 """
 
 
@@ -202,25 +208,28 @@ BAD = {
         from examples import planar_dwell
         from pi2jax.tasks import build
         def make_task():
-            return build.make(name="x", xml="<mujoco><worldbody><body></mujoco>", joints=("a",), start=(0,), goal=(1,),
-                              duration=1.0, dt=0.002, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
-                              k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
+            return build.make(name="x", model=build.Model("<mujoco><worldbody><body></mujoco>", ("a",)),
+                              motion=build.Motion(0.002, start=(0,), goal=(1,), duration=1.0),
+                              gains=build.Gains(1.0, k_min=0.0, k_max=1.0), cost=build.Cost(planar_dwell.cost, {}),
+                              exploration=build.Exploration(1.0, 1.0, gamma=1.0, n_rollouts=2))
         """, "cannot load MJCF text"),
     "missing_file": ("""
         from examples import planar_dwell
         from pi2jax.tasks import build
         def make_task():
-            return build.make(name="x", xml="/no/such/robot.xml", joints=("a",), start=(0,), goal=(1,),
-                              duration=1.0, dt=0.002, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
-                              k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
+            return build.make(name="x", model=build.Model("/no/such/robot.xml", ("a",)),
+                              motion=build.Motion(0.002, start=(0,), goal=(1,), duration=1.0),
+                              gains=build.Gains(1.0, k_min=0.0, k_max=1.0), cost=build.Cost(planar_dwell.cost, {}),
+                              exploration=build.Exploration(1.0, 1.0, gamma=1.0, n_rollouts=2))
         """, "cannot load /no/such/robot.xml"),
     "missing_joint": ("""
         from examples import planar_dwell
         from pi2jax.tasks import build
         def make_task():
-            return build.make(name="x", xml=planar_dwell.MJCF, joints=("shoulder", "wrist"), start=(0, 0), goal=(1, 1),
-                              duration=1.0, dt=0.004, cost_fn=planar_dwell.cost, cost={}, initial_gains=1.0,
-                              k_min=0.0, k_max=1.0, sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
+            return build.make(name="x", model=build.Model(planar_dwell.MJCF, ("shoulder", "wrist")),
+                              motion=build.Motion(0.004, start=(0, 0), goal=(1, 1), duration=1.0),
+                              gains=build.Gains(1.0, k_min=0.0, k_max=1.0), cost=build.Cost(planar_dwell.cost, {}),
+                              exploration=build.Exploration(1.0, 1.0, gamma=1.0, n_rollouts=2))
         """, "MJCF text has no joint named 'wrist'"),
     "missing_actuator": (edited_model('<motor name="elbow" joint="elbow" ctrlrange="-12 12"/>', ''),
                          "MJCF text has no actuator on joint 'elbow'"),
@@ -284,15 +293,16 @@ def test_the_cost_check_keeps_dt_a_python_number(tmp_path, monkeypatch):
         k = round(0.1 / dt)  # a step count from dt: needs dt static
         return {"late": jnp.sum(record.qdot[-k:] ** 2) * jnp.ones(record.q.shape[0]) / k}, {}
 
-    settings = dict(name="window", xml=planar_dwell.MJCF, joints=planar_dwell.JOINTS, start=(0, 0), goal=(1, 1),
-                    duration=1.0, dt=0.004, cost={}, initial_gains=1.0, k_min=0.0, k_max=1.0,
-                    sigma2_traj=1.0, sigma2_gain=1.0, gamma=1.0, n_rollouts=2)
-    task = build.make(cost_fn=window, **settings)
+    settings = dict(name="window", model=build.Model(planar_dwell.MJCF, planar_dwell.JOINTS),
+                    motion=build.Motion(0.004, start=(0, 0), goal=(1, 1), duration=1.0),
+                    gains=build.Gains(1.0, k_min=0.0, k_max=1.0),
+                    exploration=build.Exploration(1.0, 1.0, gamma=1.0, n_rollouts=2))
+    task = build.make(cost=build.Cost(window, {}), **settings)
     assert task.info.components == ("late",)
 
     def broken(record, plan, cost, dt):
         return {"x": record.q[:, 0] * cost["missing"]}, {}
 
     with pytest.raises(ValueError, match=r"failed on a roll-out's record at .*test_user_tasks.py:\d+: KeyError") as err:
-        build.make(cost_fn=broken, **settings)
+        build.make(cost=build.Cost(broken, {}), **settings)
     assert "\n" not in str(err.value)

@@ -337,7 +337,7 @@ def test_a_resumed_pi2_cma_run_is_the_uninterrupted_run(tmp_path, capsys):
     capsys.readouterr()
     assert train.main(["--resume", str(split), "--method", "pi2", "--no-plots"]) == 2
     err = capsys.readouterr().err
-    assert "holds a run with optimizer = 'pi2-cma', not 'pi2'" in err and len(err.strip().splitlines()) == 1
+    assert "holds a run with method = 'pi2-cma', not 'pi2'" in err and len(err.strip().splitlines()) == 1
     assert train.main(["--resume", str(split), "--task", "examples.planar_dwell:make_task", "--updates", "4",
                        "--no-plots"]) == 0
     assert history(split) == history(straight) and len(history(split)) == 5

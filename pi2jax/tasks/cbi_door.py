@@ -71,14 +71,16 @@ def make_task(n_rollouts: int = 5, n_elite: int = 5, n_basis: int = 10, n_basis_
     default = mjcf.custom_numeric(xml, "default_gains")  # the model's default K_P per joint [Nm/rad]
     door_qpos = mjcf.joint_qpos_index(xml, "door")
     task = build.make(
-        name="cbi_door", xml=xml, joints=JOINTS, sites=(), demo=np.asarray(dmp.minimum_jerk(start, goal, n, dt).q), dt=dt,
-        cost_fn=cost, components=("gain", "door"), summary_fn=summary,
-        cost={"door_qpos": np.int32(door_qpos), "psi_max": PSI_MAX,
-              "w_door": 1e4, "w_gain": 1.0 / n},
-        initial_gains=np.maximum(default / 10.0, K_MIN), k_min=K_MIN, k_max=K_MAX,
-        sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain, gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite,
-        n_basis=n_basis, n_basis_gain=n_basis_gain, noise_per_step=noise_per_step,
-        start_qpos=mjcf.keyframe_qpos(xml, "start"),
+        name="cbi_door",
+        model=build.Model(xml, JOINTS, start_qpos=mjcf.keyframe_qpos(xml, "start")),
+        motion=build.Motion(dt, demo=np.asarray(dmp.minimum_jerk(start, goal, n, dt).q), n_basis=n_basis),
+        gains=build.Gains(initial=np.maximum(default / 10.0, K_MIN), k_min=K_MIN, k_max=K_MAX,
+                          n_basis=n_basis_gain),
+        cost=build.Cost(cost, {"door_qpos": np.int32(door_qpos), "psi_max": PSI_MAX, "w_door": 1e4,
+                               "w_gain": 1.0 / n},
+                        components=("gain", "door"), summary_fn=summary),
+        exploration=build.Exploration(sigma2_traj, sigma2_gain, gamma, n_rollouts, n_elite=n_elite,
+                                      noise_per_step=noise_per_step),
     )
     door = ObjectAngle("door", door_qpos, PSI_MAX, DOOR_MOVES, ylabel="door angle $\\psi$ [rad]",
                        threshold_label="$\\psi_{max}$ (success)", increasing_only=True)

@@ -133,14 +133,15 @@ def make_task(n_rollouts: int = 4, n_elite: int = 2, n_basis: int = 10, n_basis_
     start, goal = mjcf.keyframe(xml, "start", JOINTS), mjcf.keyframe(xml, "goal", JOINTS)
     via_step = round(VIA_TIME / dt)
     task = build.make(
-        name="kuka_viapoint", xml=xml, joints=JOINTS, sites=("ee",),
-        demo=np.asarray(dmp.minimum_jerk(start, goal, n, dt).q), dt=dt,
-        cost_fn=cost, components=("via", "gain", "acc"), summary_fn=summary,
-        cost={"via_step": np.int32(via_step), "via_point": VIA_POINT,
-              "w_via": 2000.0, "w_gain": 1.0 / n, "w_acc": 1.0 / n, **_pose_numbers(xml, goal)},
-        initial_gains=INITIAL_GAINS, k_min=K_MIN, k_max=K_MAX, sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain,
-        gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite, n_basis=n_basis, n_basis_gain=n_basis_gain,
-        noise_per_step=noise_per_step,
+        name="kuka_viapoint",
+        model=build.Model(xml, JOINTS, sites=("ee",)),
+        motion=build.Motion(dt, demo=np.asarray(dmp.minimum_jerk(start, goal, n, dt).q), n_basis=n_basis),
+        gains=build.Gains(initial=INITIAL_GAINS, k_min=K_MIN, k_max=K_MAX, n_basis=n_basis_gain),
+        cost=build.Cost(cost, {"via_step": np.int32(via_step), "via_point": VIA_POINT, "w_via": 2000.0,
+                               "w_gain": 1.0 / n, "w_acc": 1.0 / n, **_pose_numbers(xml, goal)},
+                        components=("via", "gain", "acc"), summary_fn=summary),
+        exploration=build.Exploration(sigma2_traj, sigma2_gain, gamma, n_rollouts, n_elite=n_elite,
+                                      noise_per_step=noise_per_step),
     )
     return task.replace_info(snapshots=(0, 30), figures=("end_effector_paths", "gain_schedules", "trajectories"),
                              display=(ViaPoints(times=(via_step * dt,), positions=(VIA_POINT,)),))

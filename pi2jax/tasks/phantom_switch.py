@@ -65,13 +65,15 @@ def make_task(n_rollouts: int = 4, n_elite: int = 4, n_basis: int = 20, n_basis_
     switch_qpos = mjcf.joint_qpos_index(xml, "switch")
     threshold = float(mjcf.custom_numeric(xml, "switch_threshold")[0])
     task = build.make(
-        name="phantom_switch", xml=xml, joints=JOINTS, sites=("ee",), demo=demo, dt=dt,
-        cost_fn=cost, components=("gain", "switch"), summary_fn=summary,
-        cost={"switch_qpos": np.int32(switch_qpos), "threshold": threshold,
-              "margin": margin, "w_switch": 500.0, "w_gain": 1.0 / n},
-        initial_gains=K_MIN, k_min=K_MIN, k_max=K_MAX, sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain,
-        gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite, n_basis=n_basis, n_basis_gain=n_basis_gain,
-        noise_per_step=noise_per_step,
+        name="phantom_switch",
+        model=build.Model(xml, JOINTS, sites=("ee",)),
+        motion=build.Motion(dt, demo=demo, n_basis=n_basis),
+        gains=build.Gains(initial=K_MIN, k_min=K_MIN, k_max=K_MAX, n_basis=n_basis_gain),
+        cost=build.Cost(cost, {"switch_qpos": np.int32(switch_qpos), "threshold": threshold,
+                               "margin": margin, "w_switch": 500.0, "w_gain": 1.0 / n},
+                        components=("gain", "switch"), summary_fn=summary),
+        exploration=build.Exploration(sigma2_traj, sigma2_gain, gamma, n_rollouts, n_elite=n_elite,
+                                      noise_per_step=noise_per_step),
     )
     lever = ObjectAngle("lever", switch_qpos, threshold, LEVER_MOVES, ylabel="lever angle [rad]",
                         threshold_label="switch threshold")

@@ -71,14 +71,17 @@ def make_task(n_rollouts: int = 4, n_elite: int = 0, n_basis: int = 10, n_basis_
     dt, n = 0.002, 1000
     via_step = np.round(np.asarray(VIA_TIMES) / dt).astype(np.int32)
     task = build.make(
-        name="phantom_viapoint", xml=str(xml or robot_path("phantom.xml")), joints=JOINTS, sites=("ee",),
-        demo=np.asarray(dmp.minimum_jerk(np.array(Q0), np.array(GOAL), n, dt).q), dt=dt,
-        cost_fn=cost, components=("via", "gain", "acc"), summary_fn=summary,
-        cost={"via_step": via_step, "via_joint": np.arange(3, dtype=np.int32),
-              "via_target": VIA_TARGETS, "w_via": 2000.0, "w_gain": 1.0 / n, "w_acc": 1.0 / n},
-        initial_gains=6.0, k_min=K_MIN, k_max=K_MAX, sigma2_traj=sigma2_traj, sigma2_gain=sigma2_gain,
-        gamma=gamma, n_rollouts=n_rollouts, n_elite=n_elite, n_basis=n_basis, n_basis_gain=n_basis_gain,
-        noise_per_step=noise_per_step,
+        name="phantom_viapoint",
+        model=build.Model(str(xml or robot_path("phantom.xml")), JOINTS, sites=("ee",)),
+        motion=build.Motion(dt, demo=np.asarray(dmp.minimum_jerk(np.array(Q0), np.array(GOAL), n, dt).q),
+                            n_basis=n_basis),
+        gains=build.Gains(initial=6.0, k_min=K_MIN, k_max=K_MAX, n_basis=n_basis_gain),
+        cost=build.Cost(cost, {"via_step": via_step, "via_joint": np.arange(3, dtype=np.int32),
+                               "via_target": VIA_TARGETS, "w_via": 2000.0, "w_gain": 1.0 / n,
+                               "w_acc": 1.0 / n},
+                        components=("via", "gain", "acc"), summary_fn=summary),
+        exploration=build.Exploration(sigma2_traj, sigma2_gain, gamma, n_rollouts, n_elite=n_elite,
+                                      noise_per_step=noise_per_step),
     )
     vias = ViaPoints(times=via_step * dt, joints=(0, 1, 2), angles=VIA_TARGETS)  # joint i: times[i]
     return task.replace_info(display=(vias,))
