@@ -3,15 +3,15 @@
     python -m benchmarks.ablations                 # K = 64, 5 repetitions, about 3 minutes
     python -m benchmarks.ablations --rollouts 16
 
-First table, what each change of pi2jax.physics.step buys (K + 1 noisy roll-outs of one iteration,
+First table, what each change of pi2jax.physics.mjx_step.step buys (K + 1 noisy roll-outs of one iteration,
 vmapped and split over the devices as an iteration runs them), one change added per row:
   mjx.step, mjx.Data carried   the plain MJX step, the whole mjx.Data as the scan's carry
   mjx.step, State carried      only MuJoCo's state (time, qpos, qvel, act, warm start) carried
   + idle solver skipped        no constraint solve while every constraint row is idle (when the solver
                                runs, its Newton Hessian is already factorised unrolled)
-  + unrolled Cholesky          pi2jax.physics.step as the roll-outs use it
+  + unrolled Cholesky          pi2jax.physics.mjx_step.step as the roll-outs use it
 Second table (MJX roll-outs of the task's initial policy, vmapped, timed alternately in one process):
-  devices     1 JAX device against the roll-outs split over all of them (pi2jax.sharding)
+  devices     1 JAX device against the roll-outs split over all of them (pi2jax.base.sharding)
   solver      the task model's solver settings against MuJoCo's defaults (iterations 100,
               ls_iterations 50), for the tasks with contact; trajectories compared as well
   limits      joint limits on (the model) against off, to show what the limit constraints cost
@@ -32,8 +32,8 @@ from pi2jax import cli
 
 def _variant(task, **options):
 
-    from pi2jax.model_source import open_model
-    from pi2jax.task import start_angles
+    from pi2jax.physics.model_source import open_model
+    from pi2jax.learner.task import start_angles
     from pi2jax.tasks import mjcf
 
     m = open_model(task.info.model_file)
@@ -65,8 +65,8 @@ def ablate(task_name: str, k: int, reps: int) -> list[str]:
     import jax.numpy as jnp
     import mujoco
 
-    from pi2jax import iteration as it
-    from pi2jax.sharding import rollout_mesh, shard_rollouts
+    from pi2jax.learner import iteration as it
+    from pi2jax.base.sharding import rollout_mesh, shard_rollouts
     from benchmarks.throughput import task_with_rollouts
 
     task = task_with_rollouts(task_name, k)
@@ -99,10 +99,10 @@ def step_changes(task_name: str, k: int, reps: int) -> list[str]:
     import jax
     import jax.numpy as jnp
 
-    from pi2jax import physics
-    from pi2jax.control import pd_torque
-    from pi2jax.rollout import Record
-    from pi2jax.sharding import rollout_mesh, shard_rollouts
+    from pi2jax.physics import mjx_step as physics
+    from pi2jax.maths.control import pd_torque
+    from pi2jax.physics.rollout import Record
+    from pi2jax.base.sharding import rollout_mesh, shard_rollouts
     from benchmarks.throughput import iteration_rollouts, task_with_rollouts
 
     task = task_with_rollouts(task_name, k)
@@ -135,7 +135,7 @@ def step_changes(task_name: str, k: int, reps: int) -> list[str]:
         "mjx.step, mjx.Data carried": variant(physics.mjx.step, False),
         "mjx.step, State carried": variant(physics.mjx.step, True),
         "+ idle solver skipped": variant(partial(physics.step, unroll_cholesky=False), True),
-        "+ unrolled Cholesky (pi2jax.physics.step)": variant(physics.step, True),
+        "+ unrolled Cholesky (pi2jax.physics.mjx_step.step)": variant(physics.step, True),
     }
     results = _time({label: (lambda c=c: c(task, plans)) for label, c in variants.items()}, reps)
     ref = np.asarray(variants["mjx.step, mjx.Data carried"](task, plans))

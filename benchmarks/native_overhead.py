@@ -87,7 +87,7 @@ def _round_trip(task, k: int):
 def measure(task_name: str, k: int, reps: int) -> dict:
     import jax
 
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
     from pi2jax.engines import use_engine
     from pi2jax.engines.mujoco import pd_actuator_model
     from benchmarks.throughput import task_with_rollouts

@@ -7,7 +7,7 @@
 
 Every method starts from the task's theta0 and spends the same roll-out budget, the task's default
 updates (100) x K new roll-outs:
-  pi2          pi2jax.optimizer.make with the task's K, elites, sigma2 per group, gamma and h; it is
+  pi2          pi2jax.learner.optimizer.make with the task's K, elites, sigma2 per group, gamma and h; it is
                told the per-step costs (K, N); its E reused elites cost no roll-outs
   pibb         the same with method="pibb" (PI^BB: one probability per roll-out from its total cost)
   pi2-cma      the same with method="pi2-cma" (PI²'s mean update, an adapted covariance per DOF)
@@ -25,7 +25,7 @@ each method's mean (PI²'s evaluation roll-out; the CMA/ES mean) after every gen
 reporting, for every method, and not counted; it costs one roll-out per generation and seed, which
 the output states as a share of the roll-outs simulated.
 
-One batched roll-out function per task is compiled (pi2jax.iteration.roll_out vmapped over rows,
+One batched roll-out function per task is compiled (pi2jax.learner.iteration.roll_out vmapped over rows,
 the rows of all seeds and the whole population stacked, padded to whole chunks), and every method
 is run as ask/tell around it. Needs the optional dependencies: pip install ".[compare]".
 Writes benchmarks/results/optimizers[-quick].json and .png.
@@ -45,7 +45,7 @@ import numpy as np
 from pi2jax import cli
 
 TASK_NAMES = ("phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door", "examples.planar_dwell:make_task")
-PI2_METHODS = ("pi2", "pibb", "pi2-cma")  # pi2jax.optimizer.make(..., method=)
+PI2_METHODS = ("pi2", "pibb", "pi2-cma")  # pi2jax.learner.optimizer.make(..., method=)
 PEERS = ("pycma", "evosax-cma", "evosax-snes")
 SWEEP = (0.3, 1.0, 3.0, 10.0)  # sigma0 in units of sqrt(sigma2_group)
 FRACTIONS = (0.2, 0.5, 1.0)
@@ -97,14 +97,14 @@ def require_extra(prog: str, methods=PEERS) -> None:
 class Rollouts:
     """One compiled batched roll-out of a task: rows {group: (M, D, B)} -> per-step costs (M, N),
     terminal costs (M,); any M, padded to whole chunks of ``chunk`` rows. ``evaluations(rows)``
-    gives :class:`pi2jax.iteration.Evaluation` of each row as well, for the task's summary."""
+    gives :class:`pi2jax.learner.iteration.Evaluation` of each row as well, for the task's summary."""
 
     def __init__(self, task, chunk: int):
         import jax
 
         import pi2jax
-        from pi2jax import iteration as it
-        from pi2jax.sharding import rollout_mesh
+        from pi2jax.learner import iteration as it
+        from pi2jax.base.sharding import rollout_mesh
 
         self.task, self.chunk, n = task, chunk, task.spec.dmp.n_steps
         mesh = rollout_mesh(chunk)
@@ -142,7 +142,7 @@ class Rollouts:
     def summaries(self, rows: dict) -> list[dict]:
         import jax
 
-        from pi2jax.iteration import Evaluation
+        from pi2jax.learner.iteration import Evaluation
 
         m, outs, _ = self._chunks(rows)
         out = []
@@ -191,14 +191,14 @@ def peer_population(n: int, k: int) -> int:
 
 
 class PI2Method:
-    """pi2jax.optimizer.make on the task's numbers, vmapped over L learners (seeds)."""
+    """pi2jax.learner.optimizer.make on the task's numbers, vmapped over L learners (seeds)."""
 
     def __init__(self, task, seeds, method: str = "pi2", gamma_power: float = 1.0):
         import jax
         import jax.numpy as jnp
 
-        from pi2jax import optimizer
-        from pi2jax.plans import policy_basis
+        from pi2jax.learner import optimizer
+        from pi2jax.learner.plans import policy_basis
 
         # the task's optimizer (optimizer.for_task), but drawing the noise of theta's leaves in tree
         # order, as a user's own problem does (for_task draws "traj" first, as the CLI's iteration)
@@ -570,7 +570,7 @@ def write_report(report: dict, stem: Path, plot: bool = True) -> str:
         + " of each method's simulated roll-outs."]
     Path(f"{stem}.md").write_text("\n".join(text) + "\n")
     if plot:
-        from pi2jax import plots
+        from pi2jax.figures import plots
 
         curves = [{"task": short(r["task"]), "method": n, "counts": m["counts"], "costs": m["costs"], "budget": r["budget"]}
                   for r in results for n, m in r["methods"].items()]

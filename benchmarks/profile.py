@@ -11,15 +11,15 @@ so that nothing is loop-invariant, and adds 0 x the sum of its stages' last outp
 nothing is dead code. The differences are estimates: XLA fuses across stage boundaries, and the prefixes move
 the state by q += dt qdot instead of the dynamics. Rows:
 
-  scan          the loop alone: carry MuJoCo's state (pi2jax.physics.State), advance q
+  scan          the loop alone: carry MuJoCo's state (pi2jax.physics.mjx_step.State), advance q
   kinematics    + forward kinematics (body, joint, site frames)
   inertia       + centre of mass, composite rigid body inertia M
   factor        + factorisation of M
   constraints   + collision, constraint assembly (limits, contacts, friction rows), transmission
   velocity      + velocity stage (com velocity, passive forces, RNE bias), actuation, qacc_smooth
-  solver        + the constraint solver (skipped while no constraint row acts: pi2jax.physics)
-  integration   + Euler integration: the whole ``pi2jax.physics.step``
-  pi2jax step   + the PD law of Eq. 20: ``pi2jax.rollout.control_step``, what a roll-out scans
+  solver        + the constraint solver (skipped while no constraint row acts: pi2jax.physics.mjx_step)
+  integration   + Euler integration: the whole ``pi2jax.physics.mjx_step.step``
+  pi2jax step   + the PD law of Eq. 20: ``pi2jax.physics.rollout.control_step``, what a roll-out scans
   roll-out      + the plans (DMP, gain schedule) and the task's cost
   iteration     + sampling, PI² weighting and update, elites, evaluation: ``CompiledIteration``
 
@@ -49,14 +49,14 @@ def parser():
 
 
 def _stages():
-    """[(name, prefix(m, d) -> d, witness(d) -> array)] cumulative prefixes of ``pi2jax.physics.step``
+    """[(name, prefix(m, d) -> d, witness(d) -> array)] cumulative prefixes of ``pi2jax.physics.mjx_step.step``
     (mujoco-mjx's own stage functions); the witness is the stage's last output, kept live."""
     from mujoco.mjx._src import collision_driver, constraint, forward, smooth
 
     import jax.numpy as jnp
 
-    from pi2jax import physics
-    from pi2jax.small_linalg import unrolled_cholesky
+    from pi2jax.physics import mjx_step as physics
+    from pi2jax.maths.small_linalg import unrolled_cholesky
 
     def kinematics(m, d):
         return smooth.kinematics(m, d)
@@ -98,10 +98,10 @@ def profile_task(task_name: str, k: int, reps: int) -> list[dict]:
     import jax
     import jax.numpy as jnp
 
-    from pi2jax import iteration as it
-    from pi2jax import physics
-    from pi2jax.rollout import control_step, initial_carry
-    from pi2jax.sharding import rollout_mesh, shard_rollouts
+    from pi2jax.learner import iteration as it
+    from pi2jax.physics import mjx_step as physics
+    from pi2jax.physics.rollout import control_step, initial_carry
+    from pi2jax.base.sharding import rollout_mesh, shard_rollouts
     from benchmarks.throughput import iteration_rollouts, task_with_rollouts
 
     task = task_with_rollouts(task_name, k)
@@ -181,7 +181,7 @@ def _compile_times(task, mesh) -> dict:
 
     import jax
 
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
 
     fn = jax.jit(functools.partial(it.iteration, mesh=mesh))
     t0 = time.perf_counter()

@@ -88,7 +88,7 @@ def seed_dirs(out: Path, seeds: int) -> list[Path]:
 
 def policy_arrays(policy_path: Path) -> list[np.ndarray]:
     """(q_d, qd_d, kp, kd) of a policy.npz, (N, D) float64 each."""
-    from pi2jax import policy as policy_file
+    from pi2jax.files import policy as policy_file
 
     p = policy_file.load(policy_path)
     return [np.asarray(p[k], float) for k in ("q_d", "qd_d", "kp", "kd")]
@@ -358,8 +358,8 @@ def summary_table() -> str:
 
 def draw_seed_curves(task: str, dirs: list[Path]) -> Path:
     """docs/<task>/learning_curve_seeds.png: every seed's evaluation cost, their median and
-    interquartile band (``pi2jax.plots.learning_curve_seeds``)."""
-    from pi2jax import plots
+    interquartile band (``pi2jax.figures.plots.learning_curve_seeds``)."""
+    from pi2jax.figures import plots
 
     costs = np.array([_history(d)["cost"] for d in dirs])  # (S, U + 1)
     path = ROOT / "docs" / task / "learning_curve_seeds.png"

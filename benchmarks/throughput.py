@@ -6,7 +6,7 @@
 Methods (each simulates the K noisy roll-outs and the noiseless evaluation, K + 1 roll-outs of N steps):
   pi2jax-mjx     one whole jit-compiled PI² iteration (sampling, roll-outs, costs, probability
                  weighting, time-averaged update, evaluation), MJX physics, the roll-outs split over
-                 the CPU's cores as JAX devices (pi2jax.sharding)
+                 the CPU's cores as JAX devices (pi2jax.base.sharding)
   pi2jax-mujoco  the same compiled iteration with the roll-outs in MuJoCo's C engine (--engine mujoco)
   numpy-loop     the roll-outs only: the PD law in NumPy around MuJoCo's C mj_step, one Python call
                  per step, one roll-out after the other (a typical hand-written implementation)
@@ -144,9 +144,9 @@ def pi2jax_method(task, engine: str, state=None, key=None):
     same roll-outs at each repetition; default: one update from the initial state, so elites are filled)."""
     import jax
 
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
     from pi2jax.engines import use_engine
-    from pi2jax.sharding import rollout_mesh
+    from pi2jax.base.sharding import rollout_mesh
 
     task = use_engine(task, engine)
     mesh = rollout_mesh(task.spec.n_rollouts + 1) if engine == "mjx" else None
@@ -165,11 +165,11 @@ def pi2jax_method(task, engine: str, state=None, key=None):
 
 def iteration_rollouts(task, state=None, key=None):
     """(rows, plans): the parameters and plans ((K + 1, N, D), the task's dtype) of the roll-outs one
-    iteration simulates from ``state`` with ``key`` (:func:`pi2jax.iteration.rollout_samples`;
+    iteration simulates from ``state`` with ``key`` (:func:`pi2jax.learner.iteration.rollout_samples`;
     default: the initial state and key 1)."""
     import jax
 
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
 
     state = it.init(task) if state is None else state
     key = jax.random.PRNGKey(1) if key is None else key
@@ -187,7 +187,7 @@ def sample_plans(task, state=None, key=None):
 def numpy_loop_method(task, plans):
     import mujoco
 
-    from pi2jax.model_source import open_model
+    from pi2jax.physics.model_source import open_model
 
     m = open_model(task.info.model_file)
     d = mujoco.MjData(m)
@@ -354,7 +354,7 @@ def main(argv=None) -> int:
     table = markdown(meta, rows, ratios)
     Path(f"{stem}.md").write_text(table)
     if not args.no_plot:
-        from pi2jax import plots
+        from pi2jax.figures import plots
 
         plots.throughput(rows, f"{stem}.png", title=f"{meta['cpu']}, {meta['cores']} cores")
     print(table)

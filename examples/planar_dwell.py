@@ -128,8 +128,10 @@ def main(argv=None) -> int:
     pi2jax.enable_compilation_cache()
     import jax
 
-    from pi2jax import iteration as it
-    from pi2jax import learning, policy, replay
+    from pi2jax.learner import iteration as it
+    from pi2jax.learner import learning
+    from pi2jax.files import policy
+    from pi2jax import replay
 
     task = make_task()
     t0 = time.perf_counter()

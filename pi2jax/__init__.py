@@ -5,7 +5,7 @@ Importing it changes no setting; call :func:`configure_cpu` first in a script th
 CPU settings, and :func:`enable_compilation_cache` for JAX's persistent cache.
 """
 
-from pi2jax._runtime import compiler_options, configure_cpu, enable_compilation_cache
+from pi2jax.base.runtime import compiler_options, configure_cpu, enable_compilation_cache
 
 __all__ = ["compiler_options", "configure_cpu", "enable_compilation_cache"]
 __version__ = "0.1.0"

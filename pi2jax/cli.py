@@ -33,7 +33,7 @@ def bounded_int(minimum: int, maximum: int | None = None):
 
 
 def registered(registry):
-    """An argparse type: a name of ``registry`` (:class:`pi2jax.registry.Registry`) or a
+    """An argparse type: a name of ``registry`` (:class:`pi2jax.base.registry.Registry`) or a
     ``module.path:Class``, checked without importing anything."""
 
     def parse(text):
@@ -55,7 +55,7 @@ def environment_problem() -> str | None:
     """Why JAX cannot start in this environment (one line), or None. An unusable
     ``JAX_NUM_CPU_DEVICES`` is named without importing jax; any other setting jax refuses on import
     (e.g. ``JAX_ENABLE_X64=maybe``) by importing it here, once."""
-    from pi2jax._runtime import device_count_problem
+    from pi2jax.base.runtime import device_count_problem
 
     problem = device_count_problem()
     if problem is None and "jax" not in sys.modules:
@@ -81,7 +81,7 @@ def setup_cpu(prog: str | None = None) -> None:
     a process where JAX already runs (a test, a notebook), it keeps that process's settings.
     Raises ValueError (one line) for an unusable JAX_NUM_CPU_DEVICES; given ``prog``, it exits
     instead, with that line and status 2 (:func:`check_environment`)."""
-    from pi2jax._runtime import backend_started, configure_cpu
+    from pi2jax.base.runtime import backend_started, configure_cpu
 
     if prog is not None:
         check_environment(prog)

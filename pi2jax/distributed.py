@@ -145,10 +145,10 @@ def devices():
 
 
 def mesh(n: int):
-    """The mesh to split ``n`` roll-outs (or learners) over (:func:`pi2jax.sharding.rollout_mesh`): at
+    """The mesh to split ``n`` roll-outs (or learners) over (:func:`pi2jax.base.sharding.rollout_mesh`): at
     most ``n`` local devices in one process; in a distributed run every process's devices (fewer
     would leave a process out of the computation: the work is padded instead)."""
-    from pi2jax.sharding import rollout_mesh
+    from pi2jax.base.sharding import rollout_mesh
 
     return rollout_mesh(n) if _State.setup is None else rollout_mesh(None, devices=devices())
 
@@ -192,17 +192,17 @@ class _NoLock:
 
 
 def run_lock(directory, create: bool = False):
-    """The run directory's :class:`pi2jax.rundir.Lock` on process 0; a stand-in elsewhere, so that
+    """The run directory's :class:`pi2jax.files.rundir.Lock` on process 0; a stand-in elsewhere, so that
     only one process of a run ever takes (or tidies) it."""
-    from pi2jax import rundir
+    from pi2jax.files import rundir
 
     return rundir.Lock(directory, create=create) if is_main() else _NoLock()
 
 
 def recorder_class():
-    """:class:`pi2jax.recorder.Recorder` on process 0; elsewhere the same record kept in memory
+    """:class:`pi2jax.files.recorder.Recorder` on process 0; elsewhere the same record kept in memory
     only (it reads a resumed run's history, never writes)."""
-    from pi2jax.recorder import Recorder
+    from pi2jax.files.recorder import Recorder
 
     if is_main():
         return Recorder
@@ -221,7 +221,7 @@ def recorder_class():
             return None
 
         def finish(self, task, theta, *, compile_s, updates_s, task_ref=""):
-            from pi2jax.recorder import seeds_summary
+            from pi2jax.files.recorder import seeds_summary
 
             summaries = self.summaries(task, compile_s, updates_s)
             return seeds_summary(self.seeds, summaries) if self.batched else summaries[0]

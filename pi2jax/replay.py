@@ -60,7 +60,7 @@ def _noise_std(value, n_dofs: int, name: str) -> np.ndarray:
 def simulate_in_c(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_noise=0.0,
              rng=None) -> dict:
     """The PD law of Eq. 20 around mj_step from the task's start state. Arrays (N, D) float64.
-    Returns the record {q, qdot, qpos, qvel, sites, torque} with the conventions of pi2jax.rollout.Record,
+    Returns the record {q, qdot, qpos, qvel, sites, torque} with the conventions of pi2jax.physics.rollout.Record,
     plus "frames": (F, H, W, 3) uint8 images at 25 frames/s when a ``mujoco.Renderer`` is given.
 
     q_noise, qdot_noise: standard deviations [rad, rad/s], scalars or (D,), of white Gaussian sensor
@@ -70,7 +70,7 @@ def simulate_in_c(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_n
     both at 0 (the default) nothing is drawn and the result is that of the noiseless law."""
     import mujoco
 
-    from pi2jax.model_source import open_model
+    from pi2jax.physics.model_source import open_model
 
     spec, info = task.spec, task.info
     w = spec.wiring
@@ -111,8 +111,8 @@ def score(task, rec: dict, plan) -> tuple[float, dict, dict]:
     """The task's cost function and success summary on a NumPy record: (cost, components, summary)."""
     import jax.numpy as jnp
 
-    from pi2jax.iteration import Evaluation
-    from pi2jax.rollout import Plan, Record
+    from pi2jax.learner.iteration import Evaluation
+    from pi2jax.physics.rollout import Plan, Record
 
     spec, info = task.spec, task.info
     rec = {k: v for k, v in rec.items() if k != "frames"}
@@ -130,12 +130,12 @@ def load_checked(path, task_name: str | None = None):
     the policy records, if it is a built-in task: :func:`pi2jax.cli.task_to_build`). Returns
     (policy: the file's arrays as a dict, task, [q_d, qd_d, kp, kd]: (N, D) float64 each). Raises ValueError
     with one line (the messages of ``python -m pi2jax.replay``) when the file cannot be read, is
-    not a policy (:func:`pi2jax.policy.load`'s checks), names a task that is not built in and
+    not a policy (:func:`pi2jax.files.policy.load`'s checks), names a task that is not built in and
     ``task_name`` is not given, or does not fit the task (name, joints, control period, shape,
     model version). The file's arrays are read only once its task is built, with the task's
     (N, D) as their expected shape."""
-    from pi2jax import model_source
-    from pi2jax import policy as policy_file
+    from pi2jax.physics import model_source
+    from pi2jax.files import policy as policy_file
     from pi2jax.tasks import make_task
 
     def read(load, **kwargs):
@@ -176,7 +176,7 @@ def main(argv=None) -> int:
         return cli.error(PROG, message)
 
     cli.check_environment(PROG)  # before anything imports jax
-    from pi2jax import model_source
+    from pi2jax.physics import model_source
 
     try:
         cli.setup_cpu()
@@ -187,7 +187,7 @@ def main(argv=None) -> int:
 
     import jax.numpy as jnp
 
-    from pi2jax.rollout import Plan
+    from pi2jax.physics.rollout import Plan
 
     renderer = None
     if args.render is not None:

@@ -173,7 +173,7 @@ def run_one(task, arrays, p: Perturbation, seed: int = 0) -> dict:
     import jax.numpy as jnp
 
     from pi2jax.replay import score, simulate_in_c
-    from pi2jax.rollout import Plan
+    from pi2jax.physics.rollout import Plan
 
     if p.trials < 1:
         raise ValueError(f"{p.name}: trials must be >= 1, not {p.trials}")

@@ -1,11 +1,11 @@
 """Command line: ``python -m pi2jax.train --task phantom_viapoint``.
 
 The thin layer around the compiled core: arguments, progress, signals, the run directory. What a run
-keeps and writes is :class:`pi2jax.recorder.Recorder`'s; its figures are
-:func:`pi2jax.plots.write_run_figures`'s; its directory's lock and atomic writes are
-:mod:`pi2jax.rundir`'s. No maths here.
+keeps and writes is :class:`pi2jax.files.recorder.Recorder`'s; its figures are
+:func:`pi2jax.figures.plots.write_run_figures`'s; its directory's lock and atomic writes are
+:mod:`pi2jax.files.rundir`'s. No maths here.
 
-A run owns its directory from before it writes anything to its end (:class:`pi2jax.rundir.Lock`).
+A run owns its directory from before it writes anything to its end (:class:`pi2jax.files.rundir.Lock`).
 SIGINT and SIGTERM are caught from the first line of :func:`main` on: during start-up and
 compilation they stop the run at once (one line, exit 130); from the first update on they stop it
 after the current update, and during the final writes those are finished first (docs/cli.md).
@@ -25,10 +25,11 @@ import traceback
 from pathlib import Path
 from typing import NamedTuple
 
-from pi2jax import cli, distributed, rundir
+from pi2jax import cli, distributed
+from pi2jax.files import rundir
 from pi2jax.engines import ENGINES
 from pi2jax.methods import METHODS
-from pi2jax.run_config import BOUNDS, ConfigError, RunConfig
+from pi2jax.learner.run_config import BOUNDS, ConfigError, RunConfig
 from pi2jax.tasks import TASKS, factory
 
 PROG = "python -m pi2jax.train"
@@ -161,7 +162,7 @@ def _error(message: str) -> int:
 
 def _holds_run(out: Path) -> bool:
     """Whether ``out`` holds a run's files (its own or a learner's ``seed_*`` directory's)."""
-    from pi2jax import checkpoint
+    from pi2jax.files import checkpoint
 
     names = (*OUTPUTS, checkpoint.FILE)
     if any((out / f).exists() for f in names):
@@ -196,7 +197,7 @@ def _resume(args, meta: dict, out: Path) -> RunConfig:
     """Config of the run in ``out`` (from its checkpoint's ``meta``) checked against what was
     given: the same settings, an ``--updates`` it can reach, a task that may be imported.
     ValueError (one line) otherwise; nothing read but the meta, nothing written."""
-    from pi2jax import checkpoint
+    from pi2jax.files import checkpoint
 
     path = out / checkpoint.FILE
     cfg = RunConfig.from_json(meta["config"], where=str(path), built=True)
@@ -299,8 +300,8 @@ def _initial_state(task, config: RunConfig, out, resuming: bool):
     import jax
     import jax.numpy as jnp
 
-    from pi2jax import checkpoint
-    from pi2jax import iteration as it
+    from pi2jax.files import checkpoint
+    from pi2jax.learner import iteration as it
 
     n_seeds = config.seeds
     batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
@@ -332,7 +333,7 @@ def _figures(rec, task, snapshots):
     """The run's figures (matplotlib is imported here only: --no-plots never loads it)."""
     if not distributed.is_main():
         return
-    from pi2jax import plots
+    from pi2jax.figures import plots
 
     plots.write_run_figures(rec.out, rec.dirs, task, rec.rows, snapshots, rec.seeds)
 
@@ -340,7 +341,7 @@ def _figures(rec, task, snapshots):
 def _write_failed(err: OSError, out: Path) -> int:
     """One line for a write that failed: exit 2 for a directory that cannot be written (found
     before compiling), 1 for a full disk or another failure while running."""
-    from pi2jax import checkpoint
+    from pi2jax.files import checkpoint
 
     what = err.filename or out
     reason = err.strerror or type(err).__name__
@@ -376,7 +377,7 @@ def main(argv=None, *, exit_at_once: bool = False) -> int:
 def _main(argv, signals: _Signals) -> int:
     args = parser().parse_args(argv)  # imports nothing heavy: --help and bad arguments answer at once
     cli.check_environment(PROG)  # before anything imports jax, which refuses a bad one with a traceback
-    from pi2jax import checkpoint
+    from pi2jax.files import checkpoint
 
     try:
         setup = distributed.from_args(args)
@@ -411,7 +412,8 @@ def _main(argv, signals: _Signals) -> int:
 def _locked(args, signals: _Signals, out: Path, lock: list, config: RunConfig | None) -> int:
     """The run, its directory locked (``lock[0]``, replaced when --overwrite moves a run aside);
     ``config`` None: the run in ``out`` resumed."""
-    from pi2jax import _runtime, checkpoint
+    from pi2jax.base import runtime as _runtime
+    from pi2jax.files import checkpoint
 
     if config is None:  # --resume: the checkpoint read under the lock
         meta = checkpoint.read_meta(out)
@@ -470,11 +472,11 @@ class _Run(NamedTuple):
     args: argparse.Namespace
     signals: _Signals
     out: Path           # the run's directory
-    task: object        # pi2jax.task.Task
+    task: object        # pi2jax.learner.task.Task
     config: RunConfig   # the run's settings, its task's n_rollouts and n_elite in (a checkpoint's)
     runtime: dict       # what a resume must find again: devices, processes, engine
     mesh: object        # the devices the roll-outs or learners split over, or None
-    rec: object         # the recorder: pi2jax.recorder.Recorder, or one writing nothing
+    rec: object         # the recorder: pi2jax.files.recorder.Recorder, or one writing nothing
     export_dir: str     # where lowered iterations are cached
 
 
@@ -483,7 +485,7 @@ def _train(run: _Run, state, key, t_start: float) -> int:
     import jax
     import numpy as np
 
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
 
     args, signals, out, task, config = run.args, run.signals, run.out, run.task, run.config
     runtime, mesh, rec = run.runtime, run.mesh, run.rec

@@ -7,8 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import dmp, optimizer
-from pi2jax import iteration as it
+from pi2jax.maths import dmp
+from pi2jax.learner import optimizer
+from pi2jax.learner import iteration as it
 
 
 def one_line(call, match):

@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax.rollout import Plan, Record
+from pi2jax.physics.rollout import Plan, Record
 from pi2jax.tasks import cbi_door, kuka_viapoint, phantom_switch, phantom_viapoint
 
 N, DT = 1000, 0.002

@@ -1,4 +1,4 @@
-"""A task's figures come from what its TaskInfo.display declares (pi2jax.display): a user task that
+"""A task's figures come from what its TaskInfo.display declares (pi2jax.learner.display): a user task that
 declares an object gets its object figure, one that does not gets none; plots.py knows no task.
 The figures are drawn from synthetic rows and snapshots (no roll-out, no compilation)."""
 
@@ -11,9 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import display, plots
-from pi2jax.display import ObjectAngle, SuccessTerm, ViaPoints
-from pi2jax.task import TaskInfo
+from pi2jax.learner import display
+from pi2jax.figures import plots
+from pi2jax.learner.display import ObjectAngle, SuccessTerm, ViaPoints
+from pi2jax.learner.task import TaskInfo
 from pi2jax.tasks import build, mjcf
 
 # One controlled hinge pushes a lid on a hinge of its own (no actuator): the lid is qpos 1.
@@ -68,7 +69,7 @@ def _rows(lid_costs):
 
 
 def _snapshot(onset):
-    """A snapshot dict as pi2jax.recorder.snapshot keeps it; the lid opens from step onset on
+    """A snapshot dict as pi2jax.files.recorder.snapshot keeps it; the lid opens from step onset on
     (None: it stays shut)."""
     t = np.arange(N) * DT
     q = 0.8 * np.sin(t)[:, None]
@@ -167,7 +168,7 @@ def test_plots_imports_no_task_and_display_imports_neither_jax_nor_matplotlib():
                  if isinstance(node, ast.ImportFrom) and node.module}
     assert not [m for m in imported if m.startswith("pi2jax.tasks")]
     assert "hyper.cost" not in source and ".cost[" not in source
-    code = "import sys, pi2jax.display; print('jax' in sys.modules, 'matplotlib' in sys.modules)"
+    code = "import sys, pi2jax.learner.display; print('jax' in sys.modules, 'matplotlib' in sys.modules)"
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr
     assert run.stdout.split() == ["False", "False"]

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import dmp
+from pi2jax.maths import dmp
 
 CFG = dmp.DMPConfig(n_dofs=3, n_basis=10, n_steps=1000, dt=0.002)
 Q0 = np.array([0.0, 0.3, 2.0])

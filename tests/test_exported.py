@@ -1,12 +1,12 @@
-"""The lowered iteration kept on disk (pi2jax.exported) gives the traced iteration's results."""
+"""The lowered iteration kept on disk (pi2jax.learner.exported) gives the traced iteration's results."""
 
 import jax
 import numpy as np
 import pytest
 
-from pi2jax import exported
-from pi2jax import iteration as it
-from pi2jax.sharding import rollout_mesh
+from pi2jax.learner import exported
+from pi2jax.learner import iteration as it
+from pi2jax.base.sharding import rollout_mesh
 from pi2jax.tasks import make_task
 
 

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pi2jax import policy, replay
+from pi2jax.files import policy
+from pi2jax import replay
 from pi2jax import robustness as rb
 
 POLICY = Path(__file__).parent.parent / "docs" / "phantom_viapoint" / "policy.npz"

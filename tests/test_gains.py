@@ -1,7 +1,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from pi2jax import dmp, gains
+from pi2jax.maths import dmp, gains
 
 
 def test_constant_gains_give_a_constant_schedule():

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import iteration as it
+from pi2jax.learner import iteration as it
 from pi2jax.engines import use_engine
 from pi2jax.tasks import make_task
 from pi2jax.tasks.phantom_viapoint import cost as viapoint_cost

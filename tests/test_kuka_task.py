@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pi2jax.model_source import open_model
-from pi2jax.robot_files import robot_path
+from pi2jax.physics.model_source import open_model
+from pi2jax.physics.robot_files import robot_path
 from pi2jax.tasks import kuka_viapoint
 
 

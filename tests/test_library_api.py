@@ -5,8 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import dmp, learning, optimizer
-from pi2jax import iteration as it
+from pi2jax.maths import dmp
+from pi2jax.learner import learning, optimizer
+from pi2jax.learner import iteration as it
 from pi2jax.methods.base import Elites
 from pi2jax.tasks import make_task
 
@@ -214,7 +215,7 @@ def test_display_fields_never_recompile(dwell):
     """Changing only a task's info (name, components, joint names, model file, summary, snapshots,
     figures) reuses the compiled iteration, keeps the exported fingerprint, and survives tree maps;
     a change of the static spec does recompile."""
-    from pi2jax import exported
+    from pi2jax.learner import exported
 
     state, key = it.init(dwell), jax.random.PRNGKey(0)
     it.jit_iteration(dwell, state, key)

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import iteration as it
+from pi2jax.learner import iteration as it
 from pi2jax.engines import use_engine
 from pi2jax.engines.mujoco import native_rollout
 from pi2jax.tasks import make_task

@@ -102,7 +102,7 @@ def test_the_quick_run_spends_the_same_budget_from_the_same_start(tmp_path):
 
 
 def test_the_curves_figure_has_a_panel_per_task_and_refuses_bad_shapes(tmp_path):
-    from pi2jax import plots
+    from pi2jax.figures import plots
 
     counts = np.arange(0, 44, 4)
     curves = [{"task": t, "method": m, "counts": counts, "costs": np.exp(-counts / 20.0)[None] * (1 + np.arange(3)[:, None]),

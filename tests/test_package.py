@@ -6,11 +6,11 @@ import sys
 import mujoco
 import pytest
 
-from pi2jax.robot_files import robot_path
+from pi2jax.physics.robot_files import robot_path
 
 
 def test_models_found_from_any_directory(tmp_path):
-    code = "from pi2jax.robot_files import robot_path; import mujoco; m = mujoco.MjModel.from_xml_path(str(robot_path('phantom.xml'))); print(m.njnt)"
+    code = "from pi2jax.physics.robot_files import robot_path; import mujoco; m = mujoco.MjModel.from_xml_path(str(robot_path('phantom.xml'))); print(m.njnt)"
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "3"
@@ -27,6 +27,6 @@ def test_phantom_model_has_what_the_task_needs():
 
 @pytest.mark.slow  # full tier: a fresh interpreter
 def test_importing_pi2jax_mjx_is_quiet(tmp_path):
-    r = subprocess.run([sys.executable, "-c", "import pi2jax.rollout"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-c", "import pi2jax.physics.rollout"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "warp" not in (r.stdout + r.stderr).lower()

@@ -1,4 +1,4 @@
-"""pi2jax.physics.step against mjx.step and MuJoCo's C mj_step: the speed changes keep the physics."""
+"""pi2jax.physics.mjx_step.step against mjx.step and MuJoCo's C mj_step: the speed changes keep the physics."""
 
 import jax
 import jax.numpy as jnp
@@ -7,9 +7,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from pi2jax import iteration as it
-from pi2jax import physics, small_linalg
-from pi2jax.sharding import rollout_mesh, shard_rollouts
+from pi2jax.learner import iteration as it
+from pi2jax.physics import mjx_step as physics
+from pi2jax.maths import small_linalg
+from pi2jax.base.sharding import rollout_mesh, shard_rollouts
 from pi2jax.tasks import make_task
 from test_rollout import c_pd_loop
 
@@ -46,7 +47,7 @@ def _at_limit(task, joint: int, beyond: float):
 
 
 def test_step_equals_mjx_step_with_and_without_an_active_limit(phantom_task):
-    from pi2jax.physics import mjx
+    from pi2jax.physics.mjx_step import mjx
 
     for data in (phantom_task.data, _at_limit(phantom_task, 1, 0.01)):
         ours = jax.jit(physics.step)(phantom_task.model, data)
@@ -80,7 +81,7 @@ def test_a_batch_with_one_rollout_at_a_limit_equals_one_at_a_time(phantom_task):
 def test_derivatives_through_the_step_equal_mjx_step(phantom_task):
     """Forward-mode derivatives (MJX's solver is a while loop, so reverse mode works only for models
     without constraint rows, as with mjx.step) equal those of mjx.step, with and without a limit."""
-    from pi2jax.physics import mjx
+    from pi2jax.physics.mjx_step import mjx
 
     def jvp(step, model, data):  # d qvel' / d qpos along ones; data an argument: one compile each
         def speed(q):
@@ -100,7 +101,7 @@ def test_derivatives_through_the_step_equal_mjx_step(phantom_task):
 # (task, tolerance on the controlled joints' angles [rad] over the whole roll-out): MJX in float32
 # against MuJoCo's C mj_step in float64, both closing the same PD law. Contact and static friction
 # amplify float32 rounding: on the door one of these noisy roll-outs ends 0.098 rad from C in its last
-# 70 ms, with pi2jax.physics.step and with mjx.step alike (the hand slips on the door at another step).
+# 70 ms, with pi2jax.physics.mjx_step.step and with mjx.step alike (the hand slips on the door at another step).
 # The Phantom in the default tier, the other tasks in the full tier.
 TRAJECTORY_TOLERANCE = [("phantom_viapoint", 5e-4), pytest.param("kuka_viapoint", 5e-3, marks=pytest.mark.slow),
                         pytest.param("phantom_switch", 5e-3, marks=pytest.mark.slow),
@@ -153,7 +154,7 @@ def _first_update_is_sane(task, rows, step_costs, terminal_costs):
     tell, the iteration's own core (equal to it: tests/test_library_api.py), without compiling the
     physics again: the evaluation's cost is finite and the sum of the task's components, and the
     update is finite, excludes no new roll-out and keeps the new policy's gains in bounds."""
-    from pi2jax import optimizer
+    from pi2jax.learner import optimizer
 
     k, info = task.spec.n_rollouts, task.info
     assert set(step_costs) | set(terminal_costs) == set(info.components)

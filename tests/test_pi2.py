@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import dmp
-from pi2jax.pi2 import pi2_update, probabilities
+from pi2jax.maths import dmp
+from pi2jax.maths.pi2 import pi2_update, probabilities
 
 K, N, D, B = 4, 50, 3, 5
 

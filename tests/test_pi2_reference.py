@@ -1,5 +1,5 @@
 """Checks of the NumPy reference of Table 1 (tests/reference_table1.py) and
-comparison of pi2jax.pi2.pi2_update against it.
+comparison of pi2jax.maths.pi2.pi2_update against it.
 
 The reference is an independent, loop-by-loop transcription of Table 1 of
 Buchli, Stulp, Theodorou, Schaal, "Learning Variable Impedance Control",
@@ -305,13 +305,13 @@ def test_reference_invalid_and_nonfinite_rules():
 
 
 # --------------------------------------------------------------------------
-# Comparison with pi2jax.pi2.pi2_update
+# Comparison with pi2jax.maths.pi2.pi2_update
 # --------------------------------------------------------------------------
 
 @pytest.fixture
 def pi2_update(x64):
     """pi2jax's Table 1 in float64 (conftest's x64 fixture), compared with the NumPy reference."""
-    from pi2jax.pi2 import pi2_update as fn
+    from pi2jax.maths.pi2 import pi2_update as fn
 
     return fn
 

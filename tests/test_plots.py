@@ -1,4 +1,4 @@
-"""Tests for pi2jax.plots (matplotlib figures without pyplot, PNG output)."""
+"""Tests for pi2jax.figures.plots (matplotlib figures without pyplot, PNG output)."""
 
 import subprocess
 import sys
@@ -7,7 +7,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from pi2jax import plots
+from pi2jax.figures import plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 N, D = 50, 3
@@ -52,7 +52,7 @@ def history():
 def test_importing_and_drawing_changes_no_matplotlib_setting(tmp_path):
     """No backend switch and no pyplot: a notebook's inline backend stays as it was."""
     code = ("import sys, numpy as np, matplotlib; before = matplotlib.rcParams._get_backend_or_none(); "
-            "import pi2jax.plots as p; "
+            "import pi2jax.figures.plots as p; "
             f"p.learning_curve({{'update': np.arange(3), 'cost': np.ones(3)}}, {str(tmp_path / 'c.png')!r}); "
             "print(matplotlib.rcParams._get_backend_or_none() == before, 'matplotlib.pyplot' in sys.modules)")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -9,13 +9,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import checkpoint, engines, learning, methods, optimizer
-from pi2jax import iteration as it
-from pi2jax.control import pd_torque
+from pi2jax.files import checkpoint
+from pi2jax import engines, methods
+from pi2jax.learner import learning, optimizer
+from pi2jax.learner import iteration as it
+from pi2jax.maths.control import pd_torque
 from pi2jax.engines.base import Engine
 from pi2jax.methods.base import Method
-from pi2jax.pi2 import UpdateInfo, cost_to_go
-from pi2jax.rollout import Record
+from pi2jax.maths.pi2 import UpdateInfo, cost_to_go
+from pi2jax.physics.rollout import Record
 from pi2jax.tasks import make_task
 
 DWELL = "examples.planar_dwell:make_task"

@@ -1,4 +1,4 @@
-"""pi2jax.recorder from synthetic host metrics (no training, no compilation): history rows, the
+"""pi2jax.files.recorder from synthetic host metrics (no training, no compilation): history rows, the
 snapshots kept, summaries of one and of several learners, checkpoint content and resume."""
 
 import csv
@@ -9,8 +9,8 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 
-from pi2jax import checkpoint
-from pi2jax import recorder as rc
+from pi2jax.files import checkpoint
+from pi2jax.files import recorder as rc
 
 N, D, NQ = 6, 2, 3
 
@@ -229,7 +229,8 @@ def test_finish_writes_each_learners_files(tmp_path):
     import jax
 
     from examples.planar_dwell import make_task
-    from pi2jax import iteration, rollout
+    from pi2jax.learner import iteration
+    from pi2jax.physics import rollout
 
     task = make_task(duration=0.6)
     n, d, nq = task.spec.dmp.n_steps, task.spec.dmp.n_dofs, 2

@@ -44,7 +44,7 @@ def test_replay_follows_the_numpy_pd_reference(phantom_task):
     """The replay loop is the PD law of Eq. 20 around mj_step: its torque is the clipped PD sum of what it recorded."""
     import jax
 
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
 
     ev = jax.device_get(it.jit_evaluate(phantom_task, phantom_task.theta0))
     plan = [np.asarray(x, float) for x in ev.plan]

@@ -133,7 +133,7 @@ def test_the_committed_seed_0_policy_succeeds_in_mujoco_c_as_in_mjx(task):
     import jax.numpy as jnp
 
     from pi2jax import replay
-    from pi2jax.rollout import Plan
+    from pi2jax.physics.rollout import Plan
 
     d = ROOT / "docs" / task
     _, t, arrays = replay.load_checked(d / "policy.npz")

@@ -10,7 +10,8 @@ import time
 import numpy as np
 import pytest
 
-from pi2jax import checkpoint, train
+from pi2jax.files import checkpoint
+from pi2jax import train
 
 
 def cli(*args, **kw):
@@ -78,7 +79,7 @@ def test_a_signal_stops_after_the_update_and_the_run_resumes(tmp_path, sig):
 def test_checkpoints_are_written_atomically_and_round_trip(tmp_path):
     import jax
 
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
     from pi2jax.tasks import make_task
 
     task = make_task("phantom_viapoint", n_rollouts=2, n_elite=1)

@@ -22,7 +22,7 @@ def _simulate_before(task, q_d, qd_d, kp, kd) -> dict:
     """replay.simulate_in_c as it was before the noise options (no renderer): the reference."""
     import mujoco
 
-    from pi2jax.model_source import open_model
+    from pi2jax.physics.model_source import open_model
 
     w = task.spec.wiring
     m = open_model(task.info.model_file)
@@ -51,7 +51,7 @@ def _simulate_before(task, q_d, qd_d, kp, kd) -> dict:
 @pytest.fixture(scope="module")
 def initial_arrays(phantom_task):
     """(q_d, qd_d, kp, kd), (N, D) float64 each: the Phantom's initial policy."""
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
 
     return tuple(np.asarray(x, float) for x in it.plan(phantom_task, phantom_task.theta0))
 
@@ -145,7 +145,7 @@ def test_scale_gains_keeps_the_damping_ratio():
 def test_default_set_and_evaluate_rows(phantom_task, initial_arrays):
     import jax.numpy as jnp
 
-    from pi2jax.rollout import Plan
+    from pi2jax.physics.rollout import Plan
 
     ps = rb.default_perturbations(phantom_task.info.joint_names, trials=2)
     names = [p.name for p in ps]
@@ -213,7 +213,7 @@ def test_shifts_round_to_whole_control_steps():
     """At dt = 4 ms, 10 ms is 2.5 control steps: the default shifts are the nearest whole steps
     (halves away from zero), named by the shift they make, and the default set runs."""
     from examples.planar_dwell import make_task
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
 
     task = make_task(duration=0.6)
     dt = task.spec.dmp.dt

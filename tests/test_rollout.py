@@ -5,8 +5,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from pi2jax import iteration as it
-from pi2jax.rollout import rollout
+from pi2jax.learner import iteration as it
+from pi2jax.physics.rollout import rollout
 from pi2jax.tasks import mjcf
 
 
@@ -89,7 +89,7 @@ def test_torques_respect_the_actuator_limits(phantom_task, evaluation):
 def test_bias_feedforward_adds_the_engines_bias_torque(tmp_path):
     """On the arm without gravcomp (so the bias includes gravity, ~1e-2 Nm), 'bias' adds the
     engine's qfrc_bias of the previous step's forward pass to the PD torque."""
-    from pi2jax.robot_files import robot_path
+    from pi2jax.physics.robot_files import robot_path
     from pi2jax.tasks import make_task
 
     xml = tmp_path / "phantom_no_gravcomp.xml"

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pi2jax import train
-from pi2jax.run_config import BOUNDS, ConfigError, RunConfig
+from pi2jax.learner.run_config import BOUNDS, ConfigError, RunConfig
 from pi2jax.tasks import build
 
 # The keys of a checkpoint's config, as every checkpoint since --method holds them.
@@ -140,7 +140,7 @@ def test_the_flags_read_the_configs_bounds(field, capsys):
 
 
 def test_the_config_module_imports_no_jax():
-    code = ("import sys, pi2jax.run_config\n"
+    code = ("import sys, pi2jax.learner.run_config\n"
             "print(sorted(m for m in ('jax', 'numpy', 'mujoco') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

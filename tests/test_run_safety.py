@@ -20,10 +20,11 @@ import zipfile
 import numpy as np
 import pytest
 
-from pi2jax import checkpoint, rundir, train
-from pi2jax import iteration as it
-from pi2jax import policy as policy_file
-from pi2jax import recorder as rc
+from pi2jax.files import checkpoint, rundir
+from pi2jax import train
+from pi2jax.learner import iteration as it
+from pi2jax.files import policy as policy_file
+from pi2jax.files import recorder as rc
 from test_resume import history, same_policy  # the history without wall_s; policies bit for bit
 
 DWELL = "examples.planar_dwell:make_task"
@@ -130,7 +131,7 @@ def test_a_locked_directory_refuses_a_second_run_and_a_resume(runs, tmp_path, ca
 
 
 def test_the_lock_is_released_when_its_process_dies(tmp_path):
-    holder = ("import sys, time; from pi2jax import rundir; rundir.Lock(sys.argv[1], create=True).acquire(); "
+    holder = ("import sys, time; from pi2jax.files import rundir; rundir.Lock(sys.argv[1], create=True).acquire(); "
               "print('locked', flush=True); time.sleep(60)")
     proc = subprocess.Popen([sys.executable, "-c", holder, str(tmp_path / "d")], stdout=subprocess.PIPE,
                             text=True, env=env())

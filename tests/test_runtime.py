@@ -19,7 +19,7 @@ def _python(code, **env):
     return r.stdout.strip().splitlines()
 
 
-MODULES = ["pi2jax", "pi2jax.pi2", "pi2jax.optimizer", "pi2jax.tasks.phantom_viapoint", "pi2jax.iteration",
+MODULES = ["pi2jax", "pi2jax.maths.pi2", "pi2jax.learner.optimizer", "pi2jax.tasks.phantom_viapoint", "pi2jax.learner.iteration",
            "pi2jax.train"]
 
 
@@ -41,11 +41,11 @@ def test_importing_changes_nothing():
 def test_a_users_one_device_stays_one_device():
     """Set by jax.config or by XLA_FLAGS before importing pi2jax: one device, and the child sees what
     the user gave it."""
-    out = _python("import jax; jax.config.update('jax_num_cpu_devices', 1); import pi2jax, pi2jax.iteration; "
+    out = _python("import jax; jax.config.update('jax_num_cpu_devices', 1); import pi2jax, pi2jax.learner.iteration; "
                   "print(jax.devices()); " + CHILD)
     assert out == ["[CpuDevice(id=0)]", "None None"]
     flag = "--xla_force_host_platform_device_count=1"
-    out = _python("import jax, pi2jax, pi2jax.iteration; print(jax.device_count()); " + CHILD, XLA_FLAGS=flag)
+    out = _python("import jax, pi2jax, pi2jax.learner.iteration; print(jax.device_count()); " + CHILD, XLA_FLAGS=flag)
     assert out == ["1", f"{flag} None"]
 
 
@@ -94,11 +94,11 @@ def test_configure_cpu_refuses_once_jax_started():
 def test_the_library_compiles_with_the_safe_option_without_configure_cpu():
     """The library's jits carry the fusion-emitter option themselves, read at their first call (not
     at import); a user's XLA_FLAGS choice wins."""
-    from pi2jax import _runtime
+    from pi2jax.base import runtime as _runtime
 
     assert _runtime.compiler_options() == ({} if "xla_cpu_use_fusion_emitters" in os.environ.get("XLA_FLAGS", "")
                                           else {"xla_cpu_use_fusion_emitters": False})
-    out = _python("import os; from pi2jax import _runtime, learning; "
+    out = _python("import os; from pi2jax.base import runtime as _runtime; from pi2jax.learner import learning; "
                   "os.environ['XLA_FLAGS'] = '--xla_cpu_use_fusion_emitters=true'; "
                   "print(_runtime.compiler_options(), learning.jit_learn._jitted is None)")
     assert out == ["{} True"]  # jit_learn is made at its first call, with the flags of then
@@ -113,7 +113,7 @@ def test_only_the_runtime_module_sets_xla_flags():
 
     root = Path(pi2jax.__file__).parent
     setters = [p.name for p in root.rglob("*.py") if "XLA_FLAGS\"] =" in p.read_text() or "XLA_FLAGS'] =" in p.read_text()]
-    assert setters == ["_runtime.py"]
+    assert setters == ["runtime.py"]  # pi2jax/base/runtime.py
 
 
 # One line, exit 2, for an environment JAX cannot start in, from every command, before anything
@@ -185,7 +185,7 @@ def test_an_unusable_cache_directory_is_a_one_line_warning(tmp_path, monkeypatch
     """The run goes on without a persistent cache: a temporary directory, removed at exit."""
     import jax
 
-    from pi2jax import _runtime
+    from pi2jax.base import runtime as _runtime
 
     for env, named in _unusable_caches(tmp_path):
         with monkeypatch.context() as m:
@@ -222,8 +222,8 @@ def test_the_scan_of_updates_runs_in_float64(x64):
     import jax
     import numpy as np
 
-    from pi2jax import iteration as it
-    from pi2jax import learning
+    from pi2jax.learner import iteration as it
+    from pi2jax.learner import learning
     from pi2jax.tasks import make_task
 
     task = make_task("examples.planar_dwell:make_task", n_rollouts=2, n_elite=1, duration=0.2)
@@ -242,7 +242,7 @@ def test_the_suites_optimization_level_gives_the_defaults_numbers():
     import numpy as np
 
     from pi2jax import compiler_options
-    from pi2jax import iteration as it
+    from pi2jax.learner import iteration as it
     from pi2jax.tasks import make_task
 
     task = make_task("examples.planar_dwell:make_task", duration=0.2, n_elite=1)

@@ -4,8 +4,8 @@ import jax
 import numpy as np
 import pytest
 
-from pi2jax import iteration as it
-from pi2jax.sharding import rollout_mesh
+from pi2jax.learner import iteration as it
+from pi2jax.base.sharding import rollout_mesh
 
 
 def test_two_cpu_devices_are_there():

@@ -4,7 +4,7 @@ import jax
 import numpy as np
 import pytest
 
-from pi2jax import iteration as it
+from pi2jax.learner import iteration as it
 from pi2jax.tasks import TASKS, make_task
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from benchmarks import throughput
-from pi2jax.rollout import rollout
+from pi2jax.physics.rollout import rollout
 
 
 @pytest.mark.slow  # full tier: a benchmark tool
@@ -45,13 +45,13 @@ def test_benchmark_writes_json_markdown_and_plot(tmp_path):
 
 @pytest.mark.slow  # full tier: a benchmark tool
 def test_the_profile_prefixes_add_up_to_the_physics_step(phantom_task):
-    """benchmarks.profile times prefixes of pi2jax.physics.step: its last prefix, with Euler integration,
+    """benchmarks.profile times prefixes of pi2jax.physics.mjx_step.step: its last prefix, with Euler integration,
     is the step itself."""
     from mujoco.mjx._src import forward
 
     from benchmarks import profile
-    from pi2jax import physics
-    from pi2jax.small_linalg import unrolled_cholesky
+    from pi2jax.physics import mjx_step as physics
+    from pi2jax.maths.small_linalg import unrolled_cholesky
 
     name, solver_prefix, _ = profile._stages()[-1]
     assert name == "solver"
@@ -70,7 +70,7 @@ def test_the_profile_prefixes_add_up_to_the_physics_step(phantom_task):
 def test_the_gravity_compensated_kuka_stays_off_its_limits():
     """In MuJoCo's C engine the first iteration's roll-outs of the product task (gravity fed forward)
     never touch a joint limit; those of the variant without the feed-forward do."""
-    from pi2jax.model_source import open_model
+    from pi2jax.physics.model_source import open_model
 
     def constraint_rows(task):
         plans = throughput.sample_plans(task)

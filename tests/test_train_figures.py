@@ -1,4 +1,4 @@
-"""The CLI's figures (pi2jax.plots.write_figures, write_run_figures) from synthetic histories and
+"""The CLI's figures (pi2jax.figures.plots.write_figures, write_run_figures) from synthetic histories and
 snapshots (no training): which PNGs a switch-, door- or via-point-like task gets from what its
 TaskInfo.display declares, their markers, and snapshots with and without "qpos"."""
 
@@ -8,9 +8,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from pi2jax import checkpoint, plots
-from pi2jax.display import ObjectAngle, SuccessTerm, ViaPoints
-from pi2jax.task import TaskInfo
+from pi2jax.files import checkpoint
+from pi2jax.figures import plots
+from pi2jax.learner.display import ObjectAngle, SuccessTerm, ViaPoints
+from pi2jax.learner.task import TaskInfo
 
 N, DT = 200, 0.01
 HINGE = 3
@@ -33,7 +34,7 @@ def _task(names, display, components, figures, ranges):
 
 
 def _snapshot(d, nq, obj_qpos, onset, gain):
-    """A snapshot dict as pi2jax.recorder.snapshot keeps it; the object (qpos obj_qpos) opens
+    """A snapshot dict as pi2jax.files.recorder.snapshot keeps it; the object (qpos obj_qpos) opens
     from step onset on (None: it never moves)."""
     t = np.arange(N) * DT
     q = np.outer(np.sin(t), np.linspace(0.2, 1.0, d))

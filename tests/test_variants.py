@@ -10,8 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pi2jax import dmp, optimizer
-from pi2jax import iteration as it
+from pi2jax.maths import dmp
+from pi2jax.learner import optimizer
+from pi2jax.learner import iteration as it
 from pi2jax.methods import METHODS, resolve
 from pi2jax.methods.base import Basis, Elites, Params, update_with_elites
 from pi2jax.methods.pi2_cma import CMAParams, CMAState
@@ -293,7 +294,7 @@ def test_an_unknown_method_is_one_line_and_exit_2(capsys):
 
 
 def test_a_checkpoint_keeps_the_covariance(phantom_task, tmp_path):
-    from pi2jax import checkpoint
+    from pi2jax.files import checkpoint
 
     key = np.array([1, 2], np.uint32)
     cma = jax.device_get(it.init(with_method(phantom_task, "pi2-cma")))
@@ -319,7 +320,8 @@ def test_a_checkpoint_keeps_the_covariance(phantom_task, tmp_path):
 def test_a_resumed_pi2_cma_run_is_the_uninterrupted_run(tmp_path, capsys):
     import csv
 
-    from pi2jax import checkpoint, train
+    from pi2jax.files import checkpoint
+    from pi2jax import train
 
     def history(directory):
         with open(directory / "history.csv") as f:

@@ -10,7 +10,7 @@ Importing this module imports nothing heavy: a command line can check a name at 
 
 from __future__ import annotations
 
-from pi2jax.registry import Registry
+from pi2jax.base.registry import Registry
 
 ENGINES = Registry("engine", {
     "mjx": "pi2jax.engines.mjx:MJX",             # MuJoCo MJX (default): JAX, shards, grad

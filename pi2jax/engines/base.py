@@ -1,4 +1,4 @@
-"""The interface of a physics engine: one plan in, one :class:`pi2jax.rollout.Record` out.
+"""The interface of a physics engine: one plan in, one :class:`pi2jax.physics.rollout.Record` out.
 
 An engine is a frozen, hashable dataclass (static: the task's ``spec.engine``, part of a compiled
 function's identity). It says what it supports as class attributes, and maps a per-sample
@@ -14,7 +14,7 @@ from typing import ClassVar
 
 import jax
 
-from pi2jax.rollout import Plan, Record
+from pi2jax.physics.rollout import Plan, Record
 
 
 @dataclass(frozen=True)
@@ -23,7 +23,7 @@ class Engine:
 
     shards: a batch may be split over JAX devices with ``shard_map`` (a mesh is worth making);
     exports: a compiled iteration with this engine may be kept with ``jax.export``
-    (:mod:`pi2jax.exported`; a host callback cannot be); differentiable: ``jax.grad`` flows
+    (:mod:`pi2jax.learner.exported`; a host callback cannot be); differentiable: ``jax.grad`` flows
     through :meth:`roll_out`.
     """
 
@@ -48,7 +48,7 @@ class Engine:
         over ``mesh`` when the engine shards and a mesh is given."""
         batch = jax.vmap(fn, in_axes=(None, 0))
         if mesh is not None and self.shards:
-            from pi2jax.sharding import shard_rollouts
+            from pi2jax.base.sharding import shard_rollouts
 
             batch = shard_rollouts(batch, mesh)
         return batch

@@ -1,4 +1,4 @@
-"""The default engine: MuJoCo MJX in JAX (:func:`pi2jax.rollout.rollout`), jit-compiled with the
+"""The default engine: MuJoCo MJX in JAX (:func:`pi2jax.physics.rollout.rollout`), jit-compiled with the
 rest of the iteration; its batch splits over the JAX devices, and it is differentiable."""
 
 from __future__ import annotations
@@ -6,12 +6,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from pi2jax.engines.base import Engine
-from pi2jax.rollout import Plan, Record, rollout
+from pi2jax.physics.rollout import Plan, Record, rollout
 
 
 @dataclass(frozen=True)
 class MJX(Engine):
-    """``lax.scan`` of the PD law and :func:`pi2jax.physics.step` over the task's ``mjx.Model``."""
+    """``lax.scan`` of the PD law and :func:`pi2jax.physics.mjx_step.step` over the task's ``mjx.Model``."""
 
     name = "mjx"
     shards = True

@@ -31,10 +31,10 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from pi2jax.control import pd_torque
+from pi2jax.maths.control import pd_torque
 from pi2jax.engines.base import Engine
-from pi2jax.model_source import describe, open_spec
-from pi2jax.rollout import Plan, Record, Wiring
+from pi2jax.physics.model_source import describe, open_spec
+from pi2jax.physics.rollout import Plan, Record, Wiring
 
 
 @dataclass(frozen=True)
@@ -168,7 +168,7 @@ def pd_actuator_model(engine: MuJoCo) -> PDActuatorModel:
 
 
 def native_rollout(engine: MuJoCo, data, plan: Plan, tau_limit: jax.Array) -> Record:
-    """The same roll-out as :func:`pi2jax.rollout.rollout`, run by MuJoCo's C engine (vmappable, jittable).
+    """The same roll-out as :func:`pi2jax.physics.rollout.rollout`, run by MuJoCo's C engine (vmappable, jittable).
 
     data: ``mjx.Data`` at the start state (qpos, qvel, time, qacc_warmstart are used); plan: (N, D) each;
     tau_limit: (D,). Returns a :class:`Record` in the plan's dtype; the torque is Eq. 20 on the recorded

@@ -10,7 +10,7 @@ Importing this module imports nothing heavy: a command line can check a name at 
 
 from __future__ import annotations
 
-from pi2jax.registry import Registry
+from pi2jax.base.registry import Registry
 
 METHODS = Registry("method", {
     "pi2": "pi2jax.methods.pi2:PI2",             # Table 1

@@ -2,12 +2,12 @@
 
 A method works on parameter *groups*: ``theta`` is {group: (D, B)}, a roll-out's sample
 {group: ([N,] D, B)}, with the basis g_t and kernels w_{j,t} of each group {group: (N, B)}. The
-driver (:mod:`pi2jax.optimizer`, which the robot iteration runs too) turns a user's pytree into
+driver (:mod:`pi2jax.learner.optimizer`, which the robot iteration runs too) turns a user's pytree into
 groups and back, draws the keys, keeps the elites and the best sample; a method says only
 
 - ``init_state``: its own state (a pytree; ``()`` for none), e.g. PI²-CMA's covariance;
 - ``noise``: how it explores (``ask``): eps {group: (K, [N,] D, B)};
-- ``weigh``: how it turns costs into an update (``tell``): :class:`pi2jax.pi2.UpdateInfo`;
+- ``weigh``: how it turns costs into an update (``tell``): :class:`pi2jax.maths.pi2.UpdateInfo`;
 - ``adapt``: how its state follows the weighted roll-outs (``tell``);
 - ``exploration``: the variance it reports, {group: ()}.
 
@@ -24,7 +24,7 @@ from typing import ClassVar, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from pi2jax.pi2 import UpdateInfo
+from pi2jax.maths.pi2 import UpdateInfo
 
 
 class Elites(NamedTuple):

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pi2jax import pi2 as table1
+from pi2jax.maths import pi2 as table1
 from pi2jax.methods.base import Method
 
 
 @dataclass(frozen=True)
 class PI2(Method):
-    """PI² as in the paper's Table 1 (:func:`pi2jax.pi2.pi2_update`)."""
+    """PI² as in the paper's Table 1 (:func:`pi2jax.maths.pi2.pi2_update`)."""
 
     name = "pi2"
 

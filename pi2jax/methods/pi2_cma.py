@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pi2jax import pi2 as table1
+from pi2jax.maths import pi2 as table1
 from pi2jax.methods.pi2 import PI2
 
 
@@ -30,7 +30,7 @@ class CMAState(NamedTuple):
 
 @dataclass(frozen=True)
 class PI2CMA(PI2):
-    """PI²-CMA: :func:`pi2jax.pi2.pi2_update` for the mean, :func:`pi2jax.pi2.covariance_update`
+    """PI²-CMA: :func:`pi2jax.maths.pi2.pi2_update` for the mean, :func:`pi2jax.maths.pi2.covariance_update`
     for the covariance, eps ~ N(0, Sigma_d) per DOF."""
 
     name = "pi2-cma"

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pi2jax import pi2 as table1
+from pi2jax.maths import pi2 as table1
 from pi2jax.methods.base import Method
 
 
 @dataclass(frozen=True)
 class PIBB(Method):
-    """PI^BB (:func:`pi2jax.pi2.pibb_update`); its noise is constant over a roll-out."""
+    """PI^BB (:func:`pi2jax.maths.pi2.pibb_update`); its noise is constant over a roll-out."""
 
     name = "pibb"
 

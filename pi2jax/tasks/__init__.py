@@ -57,8 +57,8 @@ def accepts(name: str, option: str) -> bool:
 def make_task(name: str, **overrides):
     """Build task ``name`` (see :func:`factory`) with keyword overrides (e.g. ``n_rollouts=8``).
     Raises ValueError with one line for an unknown task, a bad override, or a function that does not
-    return a :class:`pi2jax.task.Task`."""
-    from pi2jax.task import Task
+    return a :class:`pi2jax.learner.task.Task`."""
+    from pi2jax.learner.task import Task
 
     func = factory(name)
     unknown = [k for k in overrides if not accepts(name, k)]

@@ -1,4 +1,4 @@
-"""Assemble a :class:`~pi2jax.task.Task` from five groups of settings: the robot's model, the
+"""Assemble a :class:`~pi2jax.learner.task.Task` from five groups of settings: the robot's model, the
 motion its DMPs start from, its gain schedule, its cost and PI²'s exploration.
 
     task = build.make(
@@ -28,10 +28,10 @@ from types import MappingProxyType
 import jax.numpy as jnp
 import numpy as np
 
-from pi2jax import dmp
-from pi2jax import gains as schedules
-from pi2jax.run_config import BOUNDS
-from pi2jax.task import Hyper, Task, TaskInfo, TaskSpec
+from pi2jax.maths import dmp
+from pi2jax.maths import gains as schedules
+from pi2jax.learner.run_config import BOUNDS
+from pi2jax.learner.task import Hyper, Task, TaskInfo, TaskSpec
 from pi2jax.tasks import contract, mjcf
 
 FEEDFORWARD = ("none", "bias")  # Model.feedforward: nothing, or the model's bias forces
@@ -201,8 +201,8 @@ class Gains:
 @dataclass(frozen=True, eq=False)  # functions and arrays inside: compared by identity
 class Cost:
     """The task's cost. fn(record, plan, params, dt) -> ({name: (N,)} per-step costs, {name: ()}
-    terminal costs), in JAX: record (:class:`pi2jax.rollout.Record`) and plan
-    (:class:`pi2jax.rollout.Plan`) of one roll-out, params these parameters as arrays; :func:`make`
+    terminal costs), in JAX: record (:class:`pi2jax.physics.rollout.Record`) and plan
+    (:class:`pi2jax.physics.rollout.Plan`) of one roll-out, params these parameters as arrays; :func:`make`
     runs it once on abstract values to check those shapes. params: {name: number or array}
     (float32 arrays unless integer arrays; names starting with ``w_`` are weights, >= 0).
     components: every name fn returns, step and terminal (None: taken from fn).

@@ -10,7 +10,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from pi2jax.rollout import Plan, Record
+from pi2jax.physics.rollout import Plan, Record
 
 
 def _abstract_rollout(task) -> tuple[Record, Plan]:

@@ -20,10 +20,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from pi2jax import dmp
-from pi2jax.display import ViaPoints
-from pi2jax.robot_files import robot_path
-from pi2jax.task import Task
+from pi2jax.maths import dmp
+from pi2jax.learner.display import ViaPoints
+from pi2jax.physics.robot_files import robot_path
+from pi2jax.learner.task import Task
 from pi2jax.tasks import build, mjcf
 from pi2jax.tasks.costs import end_effector_acceleration
 
@@ -43,7 +43,7 @@ def model_with_gravity_compensation(fraction: float, xml=None) -> str:
     """The KUKA model (a path, or MJCF text) with ``gravcomp = fraction`` on every moving body: the
     source itself when it already says so, else its MJCF text with each body's gravcomp attribute
     rewritten (every other number kept exactly as written)."""
-    from pi2jax.model_source import is_xml_text, open_model, open_spec
+    from pi2jax.physics.model_source import is_xml_text, open_model, open_spec
 
     xml = str(xml or robot_path("kuka_lwr.xml"))
     if not (np.isfinite(fraction) and 0.0 <= fraction <= 1.0):
@@ -63,7 +63,7 @@ def model_with_gravity_compensation(fraction: float, xml=None) -> str:
 
 def _pose_numbers(xml, goal) -> dict:
     """Joint ranges (D,) [rad] and the end-effector position (3,) [m] at the goal pose (summary)."""
-    from pi2jax.model_source import open_model
+    from pi2jax.physics.model_source import open_model
 
     m = open_model(xml)
     d = mujoco.MjData(m)

@@ -6,9 +6,9 @@ import jax
 import mujoco
 import numpy as np
 
-from pi2jax._runtime import import_mjx
-from pi2jax.model_source import describe, open_model
-from pi2jax.rollout import Wiring
+from pi2jax.base.runtime import import_mjx
+from pi2jax.physics.model_source import describe, open_model
+from pi2jax.physics.rollout import Wiring
 
 mjx = import_mjx()
 
@@ -99,7 +99,7 @@ def start_state(m: mujoco.MjModel, wiring: Wiring, q0, qpos=None) -> tuple:
 
 def _uncommitted(tree):
     """The same pytree with arrays not pinned to device 0 (``put_model`` commits them), so that a jit
-    with a multi-device mesh (pi2jax.sharding) can replicate them."""
+    with a multi-device mesh (pi2jax.base.sharding) can replicate them."""
     leaves, treedef = jax.tree.flatten(tree)
     host = [np.asarray(x) if isinstance(x, jax.Array) else x for x in leaves]
     arrays = jax.device_put([x for x in host if isinstance(x, np.ndarray)])  # one transfer, uncommitted

@@ -12,9 +12,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from pi2jax.display import ObjectAngle, SuccessTerm
-from pi2jax.robot_files import robot_path
-from pi2jax.task import Task
+from pi2jax.learner.display import ObjectAngle, SuccessTerm
+from pi2jax.physics.robot_files import robot_path
+from pi2jax.learner.task import Task
 from pi2jax.tasks import build, mjcf
 from pi2jax.tasks.switch_demo import filtered_demonstration
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from pi2jax import dmp
-from pi2jax.display import ViaPoints
-from pi2jax.robot_files import robot_path
-from pi2jax.task import Task
+from pi2jax.maths import dmp
+from pi2jax.learner.display import ViaPoints
+from pi2jax.physics.robot_files import robot_path
+from pi2jax.learner.task import Task
 from pi2jax.tasks import build
 from pi2jax.tasks.costs import end_effector_acceleration
 

@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from pi2jax.base.writable import check_writable  # noqa: F401  a run directory's check
+
 LOCK = ".lock"
 READ_ONLY = (errno.EACCES, errno.EPERM, errno.EROFS)
 # the temporary names of atomic_path: ".<name>.<8 random characters>.tmp[<suffix>]"
@@ -203,16 +205,6 @@ def remove_temporaries(directory) -> list[Path]:
                     p.unlink()
                     removed.append(p)
     return removed
-
-
-def check_writable(directory) -> None:
-    """Raise OSError (naming ``directory``) unless a file can be created in it."""
-    try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".write-check.", suffix=".tmp")
-    except OSError as err:
-        raise _with_name(err, directory) from None
-    os.close(fd)
-    os.unlink(tmp)
 
 
 def move_aside(directory) -> Path:

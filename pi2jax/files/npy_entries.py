@@ -1,5 +1,5 @@
 """The .npy entries of an .npz archive, checked from their headers before any data is read: the
-one check that :mod:`pi2jax.policy` and :mod:`pi2jax.checkpoint` make of a file they trust nothing in."""
+one check that :mod:`pi2jax.files.policy` and :mod:`pi2jax.files.checkpoint` make of a file they trust nothing in."""
 
 from __future__ import annotations
 

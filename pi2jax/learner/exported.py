@@ -34,7 +34,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-_PACKAGE_DIR = Path(__file__).parent
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # pi2jax/: every source file of the package
 _source_digest: str | None = None
 
 

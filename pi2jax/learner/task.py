@@ -17,12 +17,12 @@ from collections.abc import Callable
 import jax
 import numpy as np
 
-from pi2jax.dmp import DMPConfig
+from pi2jax.maths.dmp import DMPConfig
 from pi2jax.engines.base import Engine
 from pi2jax.engines.mjx import MJX
 from pi2jax.methods.base import Method
 from pi2jax.methods.pi2 import PI2
-from pi2jax.rollout import Wiring
+from pi2jax.physics.rollout import Wiring
 
 GROUPS = ("traj", "gain")
 
@@ -75,7 +75,7 @@ class TaskInfo:
     snapshots: updates whose evaluation the CLI keeps for the figures (the last update always);
     figures: which of "trajectories", "gain_schedules", "end_effector_paths", "object_angle" (the
     angle of the object that ``display`` declares) the CLI draws besides the learning curve;
-    display: what those figures show of the task, declarations of :mod:`pi2jax.display`
+    display: what those figures show of the task, declarations of :mod:`pi2jax.learner.display`
     (``ViaPoints``, ``ObjectAngle``, ``SuccessTerm``; default none), checked when the info is made.
     """
 
@@ -89,7 +89,7 @@ class TaskInfo:
     display: tuple = ()
 
     def __post_init__(self):
-        from pi2jax import display
+        from pi2jax.learner import display
 
         object.__setattr__(self, "display", display.check(self.display))
 

@@ -1,7 +1,7 @@
 """What a task's figures show, declared by the task: via-points, an object, the success term.
 
 A task lists these declarations in ``TaskInfo.display`` (display only: they recompile nothing).
-:mod:`pi2jax.plots` draws the task-specific parts of a run's figures from them alone. Each is a
+:mod:`pi2jax.figures.plots` draws the task-specific parts of a run's figures from them alone. Each is a
 small frozen dataclass of plain numbers and strings, hashable, checked when it is made (one-line
 ValueErrors). This module imports NumPy only.
 

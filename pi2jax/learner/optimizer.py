@@ -20,7 +20,7 @@ an identity basis (``jnp.eye(B)``, N = B) so that no direction of theta is proje
 The method (:mod:`pi2jax.methods`: "pi2", "pibb", "pi2-cma", or one of yours) says how to sample
 and how to update; this module is the driver every method shares: the pytree of parameters as
 the methods' groups {group: (D, B)}, the keys, elite reuse and the best sample. The robot
-learner, :func:`pi2jax.iteration.iteration`, is :func:`for_task`'s ``ask``, the engine's
+learner, :func:`pi2jax.learner.iteration.iteration`, is :func:`for_task`'s ``ask``, the engine's
 roll-outs and ``tell``. All functions are pure and jit/vmap-safe.
 """
 
@@ -370,12 +370,12 @@ def task_params(task) -> PI2Params:
 
 
 def for_task(task, method=None) -> tuple[Optimizer, PI2Params]:
-    """The optimizer that :func:`pi2jax.iteration.iteration` runs for ``task``, and its params:
-    the basis and kernels of :func:`pi2jax.plans.policy_basis`, the task's K, E, per-step noise and
+    """The optimizer that :func:`pi2jax.learner.iteration.iteration` runs for ``task``, and its params:
+    the basis and kernels of :func:`pi2jax.learner.plans.policy_basis`, the task's K, E, per-step noise and
     method (``method`` overrides it), the params from its ``Hyper``; its ``ask`` draws the noise of
     "traj" before "gain", as the iteration does, so that for one key both sample the same."""
-    from pi2jax.plans import policy_basis
-    from pi2jax.task import GROUPS
+    from pi2jax.learner.plans import policy_basis
+    from pi2jax.learner.task import GROUPS
 
     spec, params = task.spec, task_params(task)
     if method is not None and type(methods.resolve(method)) is not type(spec.method):

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from pi2jax import dmp, gains
-from pi2jax.rollout import Plan
-from pi2jax.task import start_angles
+from pi2jax.maths import dmp, gains
+from pi2jax.physics.rollout import Plan
+from pi2jax.learner.task import start_angles
 
 
 def gain_basis(task) -> dmp.Basis:

@@ -1,4 +1,4 @@
-"""A whole training run as one compiled function: ``lax.scan`` of :func:`pi2jax.iteration.iteration`.
+"""A whole training run as one compiled function: ``lax.scan`` of :func:`pi2jax.learner.iteration.iteration`.
 
     state, key, history = learn(task, init(task), jax.random.PRNGKey(0), n_updates=100)
     # S seeds at once:
@@ -14,9 +14,9 @@ import functools
 
 import jax
 
-from pi2jax._runtime import jit as _jit
-from pi2jax.iteration import LearnerState, Metrics, iteration
-from pi2jax.task import Task
+from pi2jax.base.runtime import jit as _jit
+from pi2jax.learner.iteration import LearnerState, Metrics, iteration
+from pi2jax.learner.task import Task
 
 
 def learn(task: Task, state: LearnerState, key: jax.Array, n_updates: int, mesh=None
@@ -45,6 +45,6 @@ jit_learn = _jit(learn, static_argnames=("n_updates", "mesh"))
 @functools.partial(_jit, static_argnames=("n_updates",))
 def learn_seeds(task: Task, states: LearnerState, keys: jax.Array, n_updates: int):
     """S independent runs in one compiled function: :func:`learn` vmapped over the leading axis of
-    ``states`` (:func:`pi2jax.iteration.init_seeds`) and ``keys`` (S, 2) (:func:`pi2jax.iteration.seed_keys`).
+    ``states`` (:func:`pi2jax.learner.iteration.init_seeds`) and ``keys`` (S, 2) (:func:`pi2jax.learner.iteration.seed_keys`).
     Every output has a leading S axis."""
     return jax.vmap(learn, in_axes=(None, 0, 0, None))(task, states, keys, n_updates)

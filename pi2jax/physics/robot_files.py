@@ -14,7 +14,7 @@ def robot_path(name: str) -> Path:
             return Path(str(installed))
     except ModuleNotFoundError:
         pass
-    source = Path(__file__).resolve().parents[1] / "robots" / name
+    source = Path(__file__).resolve().parents[2] / "robots" / name  # pi2jax/physics/ -> the checkout
     if source.is_file():
         return source
     raise FileNotFoundError(f"robot model {name!r} not found (looked in the installed package and {source.parent})")

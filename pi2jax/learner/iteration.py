@@ -18,12 +18,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pi2jax import exported
-from pi2jax._runtime import jit as _jit
-from pi2jax.optimizer import LearnerState, for_task
-from pi2jax.plans import plan, policy_basis
-from pi2jax.rollout import Plan, Record
-from pi2jax.task import GROUPS, Task
+from pi2jax.learner import exported
+from pi2jax.base.runtime import jit as _jit
+from pi2jax.learner.optimizer import LearnerState, for_task
+from pi2jax.learner.plans import plan, policy_basis
+from pi2jax.physics.rollout import Plan, Record
+from pi2jax.learner.task import GROUPS, Task
 
 __all__ = ["CompiledIteration", "Evaluation", "LearnerState", "Metrics", "evaluate", "init",
            "init_seeds", "iteration", "jit_evaluate", "jit_iteration", "plan", "policy_basis",
@@ -59,7 +59,7 @@ class Metrics(NamedTuple):
 
 def init(task: Task) -> LearnerState:
     """Initial learner state: theta0, no elites yet, the method's initial state (PI²-CMA: the
-    covariance sigma2 I per DOF): ``init`` of :func:`pi2jax.optimizer.for_task`."""
+    covariance sigma2 I per DOF): ``init`` of :func:`pi2jax.learner.optimizer.for_task`."""
     opt, params = for_task(task)
     return opt.init(None, task.theta0, params)
 
@@ -130,10 +130,10 @@ def _with_theta(samples: dict, theta: dict) -> dict:
 def iteration(task: Task, state: LearnerState, key: jax.Array, mesh: jax.sharding.Mesh | None = None
               ) -> tuple[LearnerState, Metrics]:
     """One update (Table 1) with elite reuse and one evaluation roll-out: the task's optimizer's
-    ``ask`` (:func:`pi2jax.optimizer.for_task`: the task's ``spec.method``), the roll-outs in the
+    ``ask`` (:func:`pi2jax.learner.optimizer.for_task`: the task's ``spec.method``), the roll-outs in the
     task's engine, ``tell``. Pure; jit it.
 
-    mesh: a 1-D device mesh (:func:`pi2jax.sharding.rollout_mesh`) to split the roll-outs over,
+    mesh: a 1-D device mesh (:func:`pi2jax.base.sharding.rollout_mesh`) to split the roll-outs over,
     e.g. the CPU's cores as JAX devices, where the engine shards; None runs them as one vmap on one
     device. Static. The state returned has the dtypes of ``state`` (also with ``jax_enable_x64``)."""
     spec = task.spec
@@ -199,7 +199,7 @@ class CompiledIteration:
     go through jit's C++ dispatch (an ahead-of-time ``Compiled`` object checks each of the ~240
     arguments in Python, another 1-2 ms).
     compile_s: seconds spent tracing, lowering and compiling (less with the persistent cache).
-    export_dir: a directory for the lowered iteration (:mod:`pi2jax.exported`, the ``mjx`` engine only):
+    export_dir: a directory for the lowered iteration (:mod:`pi2jax.learner.exported`, the ``mjx`` engine only):
     a later process with the same task, code and devices loads it instead of tracing; ``from_export``
     says whether this one did. None (default): trace every time.
     """

@@ -8,7 +8,7 @@ with the paths themselves in the meta; the PRNG key, the index of the next call,
 failed-roll-out count and skip flag of the last update, the snapshots kept for the figures, the
 run's configuration (so that a resume with another task or setting is refused) and what the run
 ran on (JAX device count, x64, versions), in member ``meta`` (JSON). The history is not in it: it
-is the run's ``history.csv``, appended as the run goes (:mod:`pi2jax.recorder`). Checkpoints
+is the run's ``history.csv``, appended as the run goes (:mod:`pi2jax.files.recorder`). Checkpoints
 written before that (their meta holds "rows") still load, with their rows.
 
 :func:`load` trusts nothing in the file: it checks the members' names, the dtypes, shapes and sizes
@@ -26,7 +26,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from pi2jax import npy_entries, rundir
+from pi2jax.files import npy_entries, rundir
 
 FILE = "checkpoint.npz"
 FORMAT = 3  # meta "format"; a checkpoint without one is of the first format (its meta holds "rows")

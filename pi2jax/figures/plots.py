@@ -26,7 +26,7 @@ write_run_figures   a training run's figures (python -m pi2jax.train), S >= 1 le
                     its history rows and snapshots; write_figures: one learner's. They return
                     {path: figure}. Which figures a task gets is ``TaskInfo.figures``; what they
                     show of the task (via-points, an object's angle, the success term) is what
-                    ``TaskInfo.display`` declares (:mod:`pi2jax.display`): this module knows no
+                    ``TaskInfo.display`` declares (:mod:`pi2jax.learner.display`): this module knows no
                     task, cost key or component name.
 
 Line styles follow the paper: ``"thin"`` (initial policy), ``"dashed"`` (intermediate
@@ -52,7 +52,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from pi2jax.display import ObjectAngle, SuccessTerm, ViaPoints
+from pi2jax.learner.display import ObjectAngle, SuccessTerm, ViaPoints
 
 __all__ = [
     "STYLES",
@@ -253,7 +253,7 @@ def _figure(path: str | os.PathLike, width_in: float, height_in: float) -> Itera
 def _save(fig, path: str | os.PathLike) -> None:
     """Save ``fig`` as a PNG atomically (a unique temporary file renamed over ``path``): a reader
     or a killed process finds the old figure or the new one, whole."""
-    from pi2jax import rundir
+    from pi2jax.files import rundir
 
     parent = os.path.dirname(os.fspath(path))
     if parent:
@@ -945,9 +945,9 @@ def write_run_figures(out, dirs, task, rows, snapshots, seeds) -> dict[Path, Fig
 
 def write_figures(out, task, rows, snapshots) -> dict[Path, Figure]:
     """One learner's figures in ``out``: the learning curve of its history rows and, per
-    ``info.figures``, the figures of its snapshots {update: :func:`pi2jax.recorder.snapshot`}
+    ``info.figures``, the figures of its snapshots {update: :func:`pi2jax.files.recorder.snapshot`}
     ("q", "q_d", "kp" (N, D), "sites" (N, n_sites, 3), "qpos" (N, nq), the last optional).
-    What they show of the task comes from ``info.display`` (:mod:`pi2jax.display`): the via-points,
+    What they show of the task comes from ``info.display`` (:mod:`pi2jax.learner.display`): the via-points,
     the object whose angle ``object_angle.png`` draws (only if declared, and only from snapshots
     with "qpos") and the success term of the learning curve. Returns {path: saved figure}."""
     out = Path(out)

@@ -18,9 +18,9 @@ every task):
 3. **Small Cholesky factorisations in XLA.** MJX factorises the inertia matrix (twice per Euler step
    with joint damping) and the Newton solver's Hessian with ``jax.scipy.linalg``, which on a CPU calls
    LAPACK through a custom call per factorisation and per solve; for a 3-8 DOF arm that call costs more
-   than the arithmetic. While :func:`step` traces, :func:`pi2jax.small_linalg.unrolled_cholesky`
+   than the arithmetic. While :func:`step` traces, :func:`pi2jax.maths.small_linalg.unrolled_cholesky`
    puts an unrolled Cholesky factorisation and solve (plain XLA arithmetic, fused) in their place for
-   matrices up to :data:`pi2jax.small_linalg.MAX_UNROLLED` rows; larger ones keep LAPACK.
+   matrices up to :data:`pi2jax.maths.small_linalg.MAX_UNROLLED` rows; larger ones keep LAPACK.
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ import jax
 import jax.numpy as jnp
 from jax.custom_batching import custom_vmap
 
-from pi2jax._runtime import import_mjx
-from pi2jax.small_linalg import unrolled_cholesky
+from pi2jax.base.runtime import import_mjx
+from pi2jax.maths.small_linalg import unrolled_cholesky
 
 mjx = import_mjx()
 from mujoco.mjx._src import forward as _forward  # noqa: E402  (after the quiet import of mjx)

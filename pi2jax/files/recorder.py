@@ -4,7 +4,7 @@ A :class:`Recorder` owns, per learner, the history rows (one per call of the ite
 failed-roll-out count and skip flag of the last kept update, and the snapshots of the noiseless
 evaluation kept for the figures. Once :meth:`Recorder.open_histories` is called, each row is
 appended to the learner's ``history.csv`` as it is recorded (and fsynced before each checkpoint);
-the checkpoint (:func:`pi2jax.checkpoint.save`) holds no rows, and a resumed record reads them
+the checkpoint (:func:`pi2jax.files.checkpoint.save`) holds no rows, and a resumed record reads them
 back from ``history.csv``, checked, and cuts the file at the checkpoint's call. At the end it writes
 each learner's ``policy.npz`` and ``summary.json`` atomically (S learners: one directory
 ``seed_<seed>`` each, plus the seeds' ``summary.json`` in the run's directory).
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pi2jax import checkpoint, rundir
+from pi2jax.files import checkpoint, rundir
 
 
 def row(update, rollouts, cost, components, n_failed, skipped, wall) -> dict:
@@ -204,7 +204,7 @@ class Recorder:
     out: the run's directory; seeds: (S,) the learners' seeds; n_rollouts: new roll-outs per update
     (the history's "rollouts" column); updates: the run's last update; snapshot_at: updates whose
     evaluation to keep (``TaskInfo.snapshots``; 0 and ``updates`` always); resume: a dict of
-    :func:`pi2jax.checkpoint.load` to continue from, or None. A resumed record reads its rows
+    :func:`pi2jax.files.checkpoint.load` to continue from, or None. A resumed record reads its rows
     before the checkpoint's next call from each learner's history.csv (:func:`read_history`;
     ValueError, one line, when one is missing, shorter or malformed), or takes them from a
     checkpoint of the first format, which held them.
@@ -304,7 +304,7 @@ class Recorder:
         return u in self.wanted or u == self.updates
 
     def evaluated(self, u: int, evaluation) -> None:
-        """Keep what is wanted of call u's host evaluation (:class:`pi2jax.iteration.Evaluation`,
+        """Keep what is wanted of call u's host evaluation (:class:`pi2jax.learner.iteration.Evaluation`,
         NumPy; (S, ...) when S > 1): the learners' snapshots at a wanted update, the final one."""
         self._latest = (u, evaluation)
         if u in self.wanted:
@@ -323,7 +323,7 @@ class Recorder:
                 for s, snaps in enumerate(self.snapshots)]
 
     def checkpoint_fields(self, next_call: int) -> dict:
-        """The keywords of :func:`pi2jax.checkpoint.save` that the record gives: next_call,
+        """The keywords of :func:`pi2jax.files.checkpoint.save` that the record gives: next_call,
         n_failed, skipped, snapshots (one learner's own, or lists of S when S > 1). No rows: they
         are in history.csv."""
         pick = (lambda x: x) if self.batched else (lambda x: x[0])
@@ -332,7 +332,7 @@ class Recorder:
 
     def save_checkpoint(self, *, config: dict, state, key, next_call: int,
                         runtime: dict | None = None) -> Path:
-        """Write ``out/checkpoint.npz`` (:func:`pi2jax.checkpoint.save`) of a host ``state`` and
+        """Write ``out/checkpoint.npz`` (:func:`pi2jax.files.checkpoint.save`) of a host ``state`` and
         ``key`` before call ``next_call``, after making sure that every learner's history.csv
         holds the rows so far on disk (:meth:`write_histories`), so that a checkpoint never
         needs rows its history lacks."""
@@ -369,7 +369,7 @@ class Recorder:
         {"traj": (D, B), "gain": (D, B_K)}, (S, ...) when S > 1, with the final evaluation) and
         summary.json, and with S > 1 the seeds' summary.json (:func:`seeds_summary`) in ``out``,
         each atomically. Returns the run's summary: the learner's, or the seeds' when S > 1."""
-        from pi2jax import policy
+        from pi2jax.files import policy
 
         summaries = self.summaries(task, compile_s, updates_s)
         self.write_histories()

@@ -10,7 +10,7 @@ Two settings matter for MJX on a CPU (docs/architecture.md):
   jit-compiled functions pass it as a compile option (:func:`compiler_options`), which touches
   nothing else; :func:`configure_cpu` also puts it in ``XLA_FLAGS`` for the functions you jit.
 - one JAX CPU device per core, so that the K roll-outs can be split over the cores
-  (pi2jax/sharding.py): MJX on one CPU device uses about 1.3 cores.
+  (pi2jax/base/sharding.py): MJX on one CPU device uses about 1.3 cores.
 """
 
 from __future__ import annotations
@@ -166,7 +166,7 @@ def _default_cache_dir() -> str:
 def _usable_dir(directory: str) -> None:
     """Make ``directory`` and write a file in it; OSError when that fails (a file in its way, a
     read-only directory or file system, no permission)."""
-    from pi2jax.rundir import check_writable
+    from pi2jax.base.writable import check_writable
 
     os.makedirs(directory, exist_ok=True)
     check_writable(directory)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pi2jax import npy_entries
+from pi2jax.files import npy_entries
 
 REQUIRED = ("task", "joint_names", "dt", "q_d", "qd_d", "kp", "kd", "model_sha256")
 # The loader's limits.
@@ -40,11 +40,11 @@ MAY_BE_NAN = ("q_sim",)  # what the simulation measured: NaN where it failed
 def save(path, task, theta: dict, evaluation, task_ref: str = ""):
     """Write ``path`` (.npz; or a binary file object, e.g. a temporary file to rename) and return
     it. theta: {"traj": (D, B), "gain": (D, B_K)}; evaluation: the noiseless roll-out of
-    theta (:class:`pi2jax.iteration.Evaluation`, NumPy or JAX arrays); task_ref: how to rebuild the task,
+    theta (:class:`pi2jax.learner.iteration.Evaluation`, NumPy or JAX arrays); task_ref: how to rebuild the task,
     a name of ``pi2jax.tasks.TASKS`` or "module:function" (default: the task's name)."""
     import pi2jax
-    from pi2jax import model_source
-    from pi2jax.task import start_angles
+    from pi2jax.physics import model_source
+    from pi2jax.learner.task import start_angles
 
     spec, info, hp = task.spec, task.info, task.hyper
     np.savez(
@@ -80,7 +80,7 @@ def _fail(path, detail: str) -> PolicyError:
 
 def checked_headers(zf: zipfile.ZipFile, path, known=MEMBERS) -> dict:
     """{name: npy_entries.Entry} of the members of an open .npz ``zf`` named in ``known`` (others
-    are never read), from their .npy headers alone (:func:`pi2jax.npy_entries.read_header`), each
+    are never read), from their .npy headers alone (:func:`pi2jax.files.npy_entries.read_header`), each
     name at most once. Raises PolicyError (one line, naming ``path``); the zip's own errors
     (OSError, zipfile.BadZipFile, ValueError) pass through."""
     entries = [i for i in zf.infolist()

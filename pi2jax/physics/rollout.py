@@ -13,8 +13,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from pi2jax import physics
-from pi2jax.control import pd_torque
+from pi2jax.physics import mjx_step as physics
+from pi2jax.maths.control import pd_torque
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ class Record(NamedTuple):
 class Carry(NamedTuple):
     """What a roll-out's ``lax.scan`` carries from one control step to the next.
 
-    state: MuJoCo's physics state (:class:`pi2jax.physics.State`); bias: (D,) the controlled joints'
+    state: MuJoCo's physics state (:class:`pi2jax.physics.mjx_step.State`); bias: (D,) the controlled joints'
     Coriolis and gravity forces less gravcomp, from the last step's forward pass (the "bias"
     feed-forward, one control period old, as on a robot)."""
 
@@ -102,7 +102,7 @@ def rollout(model, data, plan: Plan, wiring: Wiring, tau_limit: jax.Array) -> Re
     """Run the PD law of Eq. 20 along ``plan`` from ``data`` (an ``mjx.Data``).
 
     model: ``mjx.Model``; plan: (N, D) each; tau_limit: (D,) torque limits. Returns a :class:`Record`.
-    The physics is :func:`pi2jax.physics.step`: ``mjx.step`` without the work a roll-out does not need.
+    The physics is :func:`pi2jax.physics.mjx_step.step`: ``mjx.step`` without the work a roll-out does not need.
     """
     def body(carry, plan_t: Plan):
         return control_step(model, data, carry, plan_t, wiring, tau_limit)

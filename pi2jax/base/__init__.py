@@ -1,0 +1,1 @@
+"""What every layer uses: the CPU and compile settings, the name registries, device meshes."""

@@ -1,0 +1,1 @@
+"""The figures (the only layer that imports matplotlib)."""

@@ -1,0 +1,1 @@
+"""A task, its plans, the optimizer and the iteration, whole runs."""

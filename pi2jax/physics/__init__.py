@@ -1,0 +1,1 @@
+"""MuJoCo: the MJX step, one roll-out, model files."""
