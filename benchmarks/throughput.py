@@ -149,7 +149,7 @@ def pi2jax_method(task, engine: str, state=None, key=None):
     from pi2jax.base.sharding import rollout_mesh
 
     task = use_engine(task, engine)
-    mesh = rollout_mesh(task.spec.n_rollouts + 1) if engine == "mjx" else None
+    mesh = rollout_mesh(task.spec.n_rollouts + 1) if task.spec.engine.shards else None
     key = jax.random.PRNGKey(1) if key is None else key
     step = it.CompiledIteration(task, mesh, key)
     if state is None:
@@ -165,7 +165,7 @@ def pi2jax_method(task, engine: str, state=None, key=None):
 
 def iteration_rollouts(task, state=None, key=None):
     """(rows, plans): the parameters and plans ((K + 1, N, D), the task's dtype) of the roll-outs one
-    iteration simulates from ``state`` with ``key`` (:func:`pi2jax.learner.iteration.rollout_samples`;
+    iteration simulates from ``state`` with ``key`` (:func:`pi2jax.learner.iteration.iteration_samples`;
     default: the initial state and key 1)."""
     import jax
 
@@ -173,7 +173,7 @@ def iteration_rollouts(task, state=None, key=None):
 
     state = it.init(task) if state is None else state
     key = jax.random.PRNGKey(1) if key is None else key
-    rows = it.rollout_samples(task, state, key)
+    rows = it.iteration_samples(task, state, key)
     return rows, jax.jit(jax.vmap(it.plan, in_axes=(None, 0)))(task, rows)
 
 

@@ -70,6 +70,7 @@ def simulate_in_c(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_n
     both at 0 (the default) nothing is drawn and the result is that of the noiseless law."""
     import mujoco
 
+    from pi2jax.maths.control import pd_torque
     from pi2jax.physics.model_source import open_model
 
     spec, info = task.spec, task.info
@@ -96,7 +97,7 @@ def simulate_in_c(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_n
         ff = (d.qfrc_bias - d.qfrc_gravcomp)[di] if w.feedforward == "bias" else 0.0
         q_read = q + sq * rng.standard_normal(len(qi)) if noisy_q else q
         qdot_read = qdot + sqd * rng.standard_normal(len(qi)) if noisy_qd else qdot
-        tau = np.clip(-kp[i] * (q_read - q_d[i]) - kd[i] * (qdot_read - qd_d[i]) + ff, -lim, lim)
+        tau = pd_torque(q_read, qdot_read, q_d[i], qd_d[i], kp[i], kd[i], ff, lim)  # Eq. 20, in NumPy
         rec["q"][i], rec["qdot"][i], rec["qpos"][i], rec["qvel"][i], rec["torque"][i] = q, qdot, d.qpos, d.qvel, tau
         d.ctrl[ai] = tau
         for _ in range(w.n_substeps):

@@ -157,9 +157,9 @@ def test_switch_is_flipped_within_a_few_updates():
 
 
 @pytest.mark.slow  # full tier: K + 1 evaluations
-def test_rollout_samples_are_what_the_iteration_simulates(phantom_task):
+def test_iteration_samples_are_what_the_iteration_simulates(phantom_task):
     state, key = it.init(phantom_task), jax.random.PRNGKey(5)
-    rows = it.rollout_samples(phantom_task, state, key)
+    rows = it.iteration_samples(phantom_task, state, key)
     assert rows["traj"].shape == (phantom_task.spec.n_rollouts + 1, 3, 10)
     _, m = it.jit_iteration(phantom_task, state, key)
     # one row at a time, with the evaluation the other tests compile: no program of its own

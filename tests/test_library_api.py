@@ -123,7 +123,7 @@ def tell_on_the_iterations_rollouts(task, physics_task, key):
     initial state, the K samples)."""
     state = it.init(task)
     new, it_metrics = it.jit_iteration(task, state, key)
-    rows = it.rollout_samples(task, state, key)
+    rows = it.iteration_samples(task, state, key)
     samples = {g: v[:task.spec.n_rollouts] for g, v in rows.items()}
     _, _, step, terminal = _rollouts(physics_task, samples)
     opt, params = optimizer.for_task(task)

@@ -7,7 +7,7 @@ import pytest
 
 from pi2jax.learner import iteration as it
 from pi2jax.engines import use_engine
-from pi2jax.engines.mujoco import native_rollout
+from pi2jax.engines import mujoco as c_engine
 from pi2jax.tasks import make_task
 from test_rollout import c_pd_loop
 
@@ -73,7 +73,7 @@ def test_vmapped_native_rollouts_equal_one_at_a_time(tasks):
     plan = it.plan(task, task.theta0)
     plan = plan._replace(kp=plan.kp * 50.0, kd=plan.kd * 7.0)
     limits = jnp.stack([task.hyper.tau_limit, task.hyper.tau_limit * 0.01])
-    run = jax.jit(lambda lim: native_rollout(task.spec.engine, task.data, plan, lim))
+    run = jax.jit(lambda lim: c_engine.simulate(task.spec.engine, task.data, plan, lim))
     recs = jax.jit(jax.vmap(run))(limits)
     for i in range(2):
         np.testing.assert_allclose(np.asarray(recs.q[i]), np.asarray(run(limits[i]).q), atol=1e-6)

@@ -118,7 +118,7 @@ def test_noisy_rollouts_of_an_iteration_match_mj_step(name, atol, monkeypatch):
     5e-3 rad: closed loop, since an open-loop replay of contact with static friction diverges after
     about 1.5 s even between two C solver settings)."""
     task = make_task(name, n_rollouts=5)  # every task's elites fit in 5
-    rows = it.rollout_samples(task, it.init(task), jax.random.PRNGKey(3))
+    rows = it.iteration_samples(task, it.init(task), jax.random.PRNGKey(3))
     if name == "cbi_door":
         rows = {g: jnp.concatenate([rows[g], (task.theta0[g] * (10.0 if g == "gain" else 1.0))[None]]) for g in rows}
     batch = jax.vmap(it.roll_out, in_axes=(None, 0))

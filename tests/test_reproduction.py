@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from benchmarks import claims, reproduction
+from pi2jax.tasks.phantom_viapoint import JOINTS
 from pi2jax.tasks import TASKS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -79,8 +80,13 @@ def test_reproduction_md_has_a_table_for_every_task():
 # to 1e-3 until update 20, and it ends at 16.29 against 16.84. So the first 10 updates are held to
 # 1e-3, where a change to the code shows, and what the run ends with to what rounding can move it
 # by: the final cost to 10 %, the via-point errors to 2 mrad (a fifth of the success criterion), the
-# times to 20 ms, the success exactly.
+# time from which the gains stay at K_min to 20 ms, the success exactly. A joint's peak-gain time
+# is the argmax of a schedule with broad maxima, which rounding moves from one to another: on
+# another Intel Xeon the run ends at 16.39, its SR peak at 0.262 s against the committed 0.454 s,
+# where its gain is 90 % of its peak's. So a peak time is held to the new schedule's gain there: at
+# least PEAK_SHARE of the new peak's height above K_min (the policies' K_P).
 EARLY_UPDATES, EARLY_RTOL = 10, 1e-3
+PEAK_SHARE = 0.85
 
 
 def _final_tolerance(key: str) -> dict:
@@ -89,7 +95,7 @@ def _final_tolerance(key: str) -> dict:
         return dict(rtol=0.1)
     if key.startswith("via_error_"):
         return dict(rtol=0, atol=2e-3)  # rad
-    if key == "gains_at_kmin_from_s" or key.startswith("kp_peak_time_"):
+    if key == "gains_at_kmin_from_s":
         return dict(rtol=0, atol=0.02)  # s
     if key == "kp_after_1.6s_over_kmin":
         return dict(rtol=0, atol=0.05)
@@ -122,8 +128,15 @@ def test_seed_0_of_the_phantom_matches_the_committed_docs(tmp_path):
     old = json.loads((docs / "summary.json").read_text())
     assert set(new) == set(old)
     for key in new:
-        if key not in ("compile_s", "updates_s"):  # wall times
+        if key not in ("compile_s", "updates_s") and not key.startswith("kp_peak_time_"):  # wall times
             np.testing.assert_allclose(new[key], old[key], **_final_tolerance(key), err_msg=key)
+    with np.load(tmp_path / "policy.npz") as policy:
+        kp, dt = policy["kp"], float(policy["dt"])
+    k_min = kp.min(axis=0)
+    for j, joint in enumerate(JOINTS):
+        at_old_peak = kp[round(old[f"kp_peak_time_{joint}"] / dt), j]
+        share = (at_old_peak - k_min[j]) / (kp[:, j].max() - k_min[j])
+        assert share >= PEAK_SHARE, (joint, old[f"kp_peak_time_{joint}"], new[f"kp_peak_time_{joint}"], share)
 
 
 @pytest.mark.parametrize("task", sorted(TASKS))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pi2jax.learner import iteration as it
-from pi2jax.physics.rollout import rollout
+from pi2jax.physics.rollout import simulate
 from pi2jax.tasks import mjcf
 
 
@@ -80,7 +80,7 @@ def test_torques_respect_the_actuator_limits(phantom_task, evaluation):
     lim = np.asarray(phantom_task.hyper.tau_limit)
     plan = evaluation.plan._replace(kp=evaluation.plan.kp * 0 + 1e4, kd=evaluation.plan.kd * 0 + 10.0)
     plan = plan._replace(q_d=plan.q_d + 0.5)
-    rec = jax.jit(rollout, static_argnums=3)(phantom_task.model, phantom_task.data, plan, phantom_task.spec.wiring, phantom_task.hyper.tau_limit)
+    rec = jax.jit(simulate, static_argnums=3)(phantom_task.model, phantom_task.data, plan, phantom_task.spec.wiring, phantom_task.hyper.tau_limit)
     tau = np.asarray(rec.torque)
     assert np.all(np.abs(tau) <= lim + 1e-6) and np.any(np.isclose(np.abs(tau), lim))
 
@@ -97,7 +97,7 @@ def test_bias_feedforward_adds_the_engines_bias_torque(tmp_path):
     task = make_task("phantom_viapoint", xml=str(xml))
     w = task.spec.wiring
     plan = jax.device_get(it.jit_evaluate(task, task.theta0).plan)
-    run = jax.jit(rollout, static_argnums=3)
+    run = jax.jit(simulate, static_argnums=3)
     with_bias = jax.device_get(run(task.model, task.data, plan, mjcf.Wiring(w.qpos_idx, w.dof_idx, w.act_idx, w.site_ids, 1, "bias"), task.hyper.tau_limit))
     m = mujoco.MjModel.from_xml_path(str(xml))
     d = mujoco.MjData(m)

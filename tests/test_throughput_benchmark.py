@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from benchmarks import throughput
-from pi2jax.physics.rollout import rollout
+from pi2jax.physics.rollout import simulate
 
 
 @pytest.mark.slow  # full tier: a benchmark tool
@@ -23,7 +23,7 @@ def test_numpy_loop_and_c_floor_run_the_same_rollouts_as_mjx(phantom_task):
     q_floor = np.concatenate([np.asarray(task.data.qpos)[None, None].repeat(3, 0), state[:, :-1, adr:adr + 3]], axis=1)
     np.testing.assert_allclose(q_floor, q_numpy, atol=1e-9)
     f32 = jax.tree.map(lambda x: np.asarray(x, np.float32), plans)
-    rec = jax.jit(jax.vmap(rollout, in_axes=(None, None, 0, None, None)), static_argnums=3)(
+    rec = jax.jit(jax.vmap(simulate, in_axes=(None, None, 0, None, None)), static_argnums=3)(
         task.model, task.data, f32, task.spec.wiring, task.hyper.tau_limit)
     np.testing.assert_allclose(np.asarray(rec.q), q_numpy, atol=2e-4)
     assert np.max(np.abs(q_numpy[0] - q_numpy[1])) > 1e-3  # the samples differ

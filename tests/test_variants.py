@@ -273,8 +273,8 @@ def test_the_optimizer_on_the_tasks_rollouts_is_the_iteration(dwell_task, method
     assert (new.method_state == ()) == (method != "pi2-cma")
     # and the next iteration samples with the adapted covariance
     if method == "pi2-cma":
-        again = it.rollout_samples(task, new, key)
-        plain = it.rollout_samples(task, state, key)
+        again = it.iteration_samples(task, new, key)
+        plain = it.iteration_samples(task, state, key)
         assert not np.allclose(np.asarray(again["traj"][:k] - new.theta["traj"]), np.asarray(plain["traj"][:k] - state.theta["traj"]))
     assert np.isfinite(float(metrics.cost))
 

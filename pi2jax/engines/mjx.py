@@ -1,4 +1,4 @@
-"""The default engine: MuJoCo MJX in JAX (:func:`pi2jax.physics.rollout.rollout`), jit-compiled with the
+"""The default engine: MuJoCo MJX in JAX (:func:`pi2jax.physics.rollout.simulate`), jit-compiled with the
 rest of the iteration; its batch splits over the JAX devices, and it is differentiable."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from pi2jax.engines.base import Engine
-from pi2jax.physics.rollout import Plan, Record, rollout
+from pi2jax.physics.rollout import Plan, Record, simulate
 
 
 @dataclass(frozen=True)
@@ -19,4 +19,4 @@ class MJX(Engine):
     differentiable = True
 
     def roll_out(self, task, plan: Plan) -> Record:
-        return rollout(task.model, task.data, plan, task.spec.wiring, task.hyper.tau_limit)
+        return simulate(task.model, task.data, plan, task.spec.wiring, task.hyper.tau_limit)

@@ -58,7 +58,7 @@ class MuJoCo(Engine):
         return engine
 
     def roll_out(self, task, plan: Plan) -> Record:
-        return native_rollout(self, task.data, plan, task.hyper.tau_limit)
+        return simulate(self, task.data, plan, task.hyper.tau_limit)
 
 
 class PDActuatorModel:
@@ -167,8 +167,8 @@ def pd_actuator_model(engine: MuJoCo) -> PDActuatorModel:
     return PDActuatorModel(engine)
 
 
-def native_rollout(engine: MuJoCo, data, plan: Plan, tau_limit: jax.Array) -> Record:
-    """The same roll-out as :func:`pi2jax.physics.rollout.rollout`, run by MuJoCo's C engine (vmappable, jittable).
+def simulate(engine: MuJoCo, data, plan: Plan, tau_limit: jax.Array) -> Record:
+    """The same roll-out as :func:`pi2jax.physics.rollout.simulate`, run by MuJoCo's C engine (vmappable, jittable).
 
     data: ``mjx.Data`` at the start state (qpos, qvel, time, qacc_warmstart are used); plan: (N, D) each;
     tau_limit: (D,). Returns a :class:`Record` in the plan's dtype; the torque is Eq. 20 on the recorded

@@ -25,9 +25,23 @@ from pi2jax.learner.plans import plan, policy_basis
 from pi2jax.physics.rollout import Plan, Record
 from pi2jax.learner.task import GROUPS, Task
 
-__all__ = ["CompiledIteration", "Evaluation", "LearnerState", "Metrics", "evaluate", "init",
-           "init_seeds", "iteration", "jit_evaluate", "jit_iteration", "plan", "policy_basis",
-           "roll_out", "rollout_samples", "seed_keys"]
+__all__ = [
+    "CompiledIteration",
+    "Evaluation",
+    "LearnerState",
+    "Metrics",
+    "evaluate",
+    "init",
+    "init_seeds",
+    "iteration",
+    "iteration_samples",
+    "jit_evaluate",
+    "jit_iteration",
+    "plan",
+    "policy_basis",
+    "roll_out",
+    "seed_keys",
+]
 
 
 class Evaluation(NamedTuple):
@@ -112,7 +126,7 @@ def evaluate(task: Task, theta: dict) -> Evaluation:
     return _evaluation(*roll_out(task, theta))
 
 
-def rollout_samples(task: Task, state: LearnerState, key: jax.Array) -> dict:
+def iteration_samples(task: Task, state: LearnerState, key: jax.Array) -> dict:
     """The parameters :func:`iteration` simulates for this key: the K samples theta + eps of the
     task's method (``ask``), and theta itself as row K + 1 (the evaluation).
     Returns {group: (K + 1, [N,] D, B)}."""

@@ -98,7 +98,7 @@ def control_step(model, template, carry: Carry, plan_t: Plan, wiring: Wiring, ta
     return Carry(physics.state_of(d_next), _bias(d_next, wiring)), Record(q, qdot, state.qpos, state.qvel, sites, tau)
 
 
-def rollout(model, data, plan: Plan, wiring: Wiring, tau_limit: jax.Array) -> Record:
+def simulate(model, data, plan: Plan, wiring: Wiring, tau_limit: jax.Array) -> Record:
     """Run the PD law of Eq. 20 along ``plan`` from ``data`` (an ``mjx.Data``).
 
     model: ``mjx.Model``; plan: (N, D) each; tau_limit: (D,) torque limits. Returns a :class:`Record`.
