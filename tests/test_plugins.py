@@ -183,6 +183,12 @@ def test_the_point_mass_engine_is_its_numpy_loop(phantom_point_mass):
         v = v + dt * tau
         q = q + dt * v
     assert isinstance(task.spec.engine, PointMass) and not task.spec.engine.shards
+    # a batch of plans: each row the roll-out of its plan
+    plans = jax.tree.map(lambda x: jnp.stack([x, 0.5 * x]), it.plan(task, task.theta0))
+    batch = jax.device_get(jax.jit(task.spec.engine.roll_outs)(task, plans))
+    for row in range(2):
+        one = jax.device_get(task.spec.engine.roll_out(task, jax.tree.map(lambda x, r=row: x[r], plans)))
+        np.testing.assert_allclose(batch.q[row], one.q, rtol=1e-6, atol=1e-6)
 
 
 def test_a_new_engine_trains_a_task_through_the_library(phantom_point_mass):

@@ -1,4 +1,4 @@
-"""The interface of a physics engine: one plan in, one :class:`pi2jax.physics.rollout.Record` out.
+"""The interface of a physics engine: a plan in, a :class:`pi2jax.physics.rollout.Record` out.
 
 An engine is a frozen, hashable dataclass (static: the task's ``spec.engine``, part of a compiled
 function's identity). It says what it supports as class attributes, and maps a per-sample
@@ -42,6 +42,11 @@ class Engine:
         """The PD law of Eq. 20 along ``plan`` ((N, D) each) from the task's start state
         (``task.data``), with the task's model and torque limits. Pure and vmappable."""
         raise NotImplementedError
+
+    def roll_outs(self, task, plans: Plan, mesh: jax.sharding.Mesh | None = None) -> Record:
+        """A batch of plans ((M, N, D) each) in, their records (leading axis M) out: :meth:`roll_out`
+        mapped by :meth:`batched`."""
+        return self.batched(lambda task, plan: self.roll_out(task, plan), mesh)(task, plans)
 
     def batched(self, fn, mesh: jax.sharding.Mesh | None = None):
         """``fn(task, sample)`` mapped over the leading axis of ``sample``: ``jax.vmap``, split

@@ -70,7 +70,7 @@ class TaskInfo:
     name: the task's name (runs, policies, figure titles); components: the names of all cost terms,
     step and terminal, in the cost function's order (:func:`pi2jax.tasks.build.make` derives them);
     joint_names: (D,) the controlled joints; model_file: the MJCF the model came from (the C replay
-    and the native engine open it; recorded with exported policies);
+    and the mujoco engine open it; recorded with exported policies);
     summary_fn(evaluation, hyper, dt) -> {name: float}: task success measures (NumPy, outside jit);
     snapshots: updates whose evaluation the CLI keeps for the figures (the last update always);
     figures: which of "trajectories", "gain_schedules", "end_effector_paths", "object_angle" (the

@@ -40,7 +40,7 @@ def open_model(source) -> mujoco.MjModel:
 
 
 def open_spec(source) -> mujoco.MjSpec:
-    """The editable ``MjSpec`` of the model (for the native engine's PD actuators)."""
+    """The editable ``MjSpec`` of the model (for the mujoco engine's PD actuators)."""
     try:
         return mujoco.MjSpec.from_string(source) if is_xml_text(source) else mujoco.MjSpec.from_file(str(source))
     except Exception as err:
