@@ -219,6 +219,11 @@ def _resume(args, meta: dict, out: Path) -> RunConfig:
     if cfg.task not in TASKS and args.task is None:
         raise ValueError(f"the run in {out} is of task {cfg.task!r}, which is not built in; pass "
                          f"--task {cfg.task} to import its module")
+    for name, registry in (("method", METHODS), ("engine", ENGINES)):  # a checkpoint names no code to run
+        held = getattr(cfg, name)
+        if held not in registry.names() and getattr(args, name) is None:
+            raise ValueError(f"the run in {out} has {name} {held!r}, which is not registered; pass "
+                             f"--{name} {held} to import its module")
     return config
 
 
@@ -243,7 +248,8 @@ def _build_task(config: RunConfig):
     task = contract.check(task)  # a user's task built without tasks.build.make: its costs' shapes
     if config.bound_gain_weights:
         task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
-    return use_engine(with_method(task, config.method), config.engine)
+    task = task if config.method is None else with_method(task, config.method)
+    return task if config.engine is None else use_engine(task, config.engine)  # None: the task's own
 
 
 def _runtime_info(mesh, engine) -> dict:
@@ -443,7 +449,8 @@ def _locked(args, signals: _Signals, out: Path, lock: list, config: RunConfig | 
     except FileNotFoundError as err:
         return _error(str(err))
     spec, info = task.spec, task.info
-    config = config.replace(n_rollouts=int(spec.n_rollouts), n_elite=int(spec.n_elite))  # the task's
+    config = config.replace(n_rollouts=int(spec.n_rollouts), n_elite=int(spec.n_elite),  # the task's
+                            engine=ENGINES.name_of(type(spec.engine)), method=METHODS.name_of(type(spec.method)))
     updates, n_seeds = config.updates, config.seeds
     batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
     seeds = [config.seed + s for s in range(n_seeds)]

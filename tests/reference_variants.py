@@ -20,7 +20,7 @@ PI^2-CMA (Stulp and Sigaud, ICML 2012): the PI^2 mean update (Table 1 of Buchli 
 
 and, when no roll-out is usable, the previous covariance.
 
-reference_step: one update over K new roll-outs and E elites as pi2jax.maths.pi2.update_with_elites
+reference_step: one update over K new roll-outs and E elites as pi2jax.methods.base.update_with_elites
 makes it: elites appended after the new roll-outs, a roll-out with any non-finite cost or an
 empty elite slot excluded (probability 0), the E best by total cost kept.
 """

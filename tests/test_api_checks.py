@@ -62,3 +62,16 @@ def test_a_minimum_jerk_demonstration_needs_ends_of_one_length():
     one_line(lambda: dmp.minimum_jerk([0.0, 1.0], [1.0, 2.0, 3.0], 10, 0.01),
              r"q0 and goal must be \(D,\) of one length, got shapes \(2,\) and \(3,\)")
     assert dmp.minimum_jerk([0.0, 1.0], [1.0, 2.0], 10, 0.01).q.shape == (10, 2)
+
+
+def test_with_hyper_takes_one_value_for_a_dict_and_refuses_what_build_refuses(dwell_task):
+    task = dwell_task
+    t = task.with_hyper(sigma2=100.0)
+    assert float(t.hyper.sigma2["traj"]) == float(t.hyper.sigma2["gain"]) == 100.0
+    one_line(lambda: task.with_hyper(h="abc"), "hyper.h takes numbers, got 'abc'")
+    one_line(lambda: task.with_hyper(gamma=-2.0), r"hyper.gamma must be in \(0, 1\]")
+    one_line(lambda: task.with_hyper(gamma=1.5), r"hyper.gamma must be in \(0, 1\]")
+    one_line(lambda: task.with_hyper(h=0.0), "hyper.h must be finite and > 0")
+    one_line(lambda: task.with_hyper(cost={"w_gain": -1.0}), r"hyper.cost\['w_gain'\] is a weight")
+    one_line(lambda: task.with_hyper(k_min=task.hyper.k_max + 1.0), "need 0 <= K_min <= K_max")
+    one_line(lambda: task.with_hyper(control_weight={"gain": -0.1}), r"hyper.control_weight\['gain'\] must be")

@@ -45,7 +45,7 @@ class Climber(Method):
         return ClimbParams()
 
     def init_state(self, theta, params):
-        return ClimbState(jnp.ones((), next(iter(theta.values())).dtype))
+        return ClimbState(1.0)  # a Python number: the optimizer keeps it as an array of theta's dtype
 
     def noise(self, keys, theta, update, state, params, shapes):
         return {g: jnp.sqrt(params.sigma2[g] * state.step) * jax.random.normal(keys[g], shapes[g], theta[g].dtype)
@@ -58,7 +58,7 @@ class Climber(Method):
         delta = {g: jnp.where(jnp.any(valid), e[best], 0.0) for g, e in eps.items()}
         return UpdateInfo(delta, P, S, jnp.sum(~valid).astype(jnp.int32))
 
-    def adapt(self, state, info, eps, update, params):
+    def adapt(self, state, info, eps, valid, update, params):
         shrink = params.method.shrink
         return ClimbState(state.step * (shrink[next(iter(shrink))] if isinstance(shrink, dict) else shrink))
 
@@ -87,6 +87,46 @@ def test_a_new_method_runs_in_the_optimizer():
     # the next samples explore with the shrunk variance
     more, _ = opt.ask(jax.random.PRNGKey(1), new, params)
     assert float(jnp.std(more - new.theta)) < float(jnp.std(samples - state.theta))
+    assert state.method_state.step.dtype == jnp.float32 and not state.method_state.step.weak_type
+    # with no usable roll-out the driver moves nothing, whatever the method's weigh returns
+    failed, _ = opt.tell(None, samples, jnp.full((5, 6), jnp.nan), state, params)
+    np.testing.assert_array_equal(np.asarray(failed.theta), np.asarray(state.theta))
+
+
+def climber_task(**options):
+    """The example's task with its own method and engine, chosen in its make_task."""
+    return methods.with_method(engines.use_engine(make_task(DWELL, **options), "mujoco"), Climber())
+
+
+def test_a_tasks_own_method_and_engine_are_kept_and_recorded(tmp_path, capsys):
+    from pi2jax import train
+
+    out, task = tmp_path / "own", "tests.test_plugins:climber_task"
+    assert train.main(["--task", task, "--updates", "2", "--no-plots", "--out", str(out)]) == 0
+    config = checkpoint.load(out)["config"]
+    assert config["engine"] == "mujoco" and config["method"] == "tests.test_plugins:Climber"
+    # a resume imports no code that only the checkpoint names
+    assert train.main(["--resume", str(out), "--task", task, "--updates", "3", "--no-plots"]) == 2
+    assert "has method 'tests.test_plugins:Climber', which is not registered; pass --method" in capsys.readouterr().err
+    assert train.main(["--resume", str(out), "--task", task, "--method", "tests.test_plugins:Climber",
+                       "--updates", "3", "--no-plots"]) == 0
+
+
+def test_a_checkpoint_keeps_any_method_state(tmp_path):
+    """A method's state may hold +inf (a best cost not yet seen), not NaN; theta must be finite."""
+    state = {"theta": {"traj": np.zeros((2, 3), np.float32)}, "update": np.int32(1),
+             "method_state": {"best_seen": np.float32(np.inf), "count": np.int32(3)}}
+    common = dict(config={}, key=np.zeros(2, np.uint32), next_call=1, n_failed=0, snapshots={})
+    checkpoint.save(tmp_path, state=state, **common)
+    loaded = checkpoint.load(tmp_path)["state"]
+    assert loaded["method_state"]["best_seen"] == np.inf and loaded["method_state"]["count"] == 3
+    for bad, message in (({"method_state": {"best_seen": np.float32(np.nan), "count": np.int32(3)}},
+                          r"holds NaN values \(method_state_best_seen\)"),
+                         ({"theta": {"traj": np.full((2, 3), np.inf, np.float32)}},
+                          r"holds non-finite parameters \(theta_traj\)")):
+        checkpoint.save(tmp_path, state={**state, **bad}, **common)
+        with pytest.raises(ValueError, match=message):
+            checkpoint.load(tmp_path)
 
 
 def test_a_new_method_trains_a_task_through_the_library(dwell_task):

@@ -62,7 +62,7 @@ def test_the_config_is_frozen_and_replace_checks_again():
     ("bound_gain_weights", 1, "True or False"),
     ("bound_gain_weights", None, "True or False"),
     ("engine", "warp", "must be one of mjx, mujoco"),
-    ("engine", None, "must be one of mjx, mujoco"),
+    ("engine", 3, "must be one of mjx, mujoco"),  # None: the task's own
     ("updates", 0, "an integer >= 1"),
     ("updates", None, "an integer >= 1"),
     ("method", "bogus", "must be one of pi2, pibb, pi2-cma"),
@@ -81,6 +81,14 @@ def test_every_fields_bad_value_is_refused_in_one_line(field, value, rule):
     where = "run/checkpoint.npz: its config has"
     assert text.startswith(f"{where} {field} = {value!r}, which no run has (")
     assert rule in text
+
+
+def test_a_checkpoints_config_names_its_tasks_engine_and_method():
+    built = RunConfig(task="phantom_viapoint", n_rollouts=4, n_elite=0, engine="mjx", method="pi2").to_json()
+    assert RunConfig(task="phantom_viapoint").engine is None  # a new run: the task's own
+    for field in ("engine", "method"):
+        with pytest.raises(ValueError, match=f"its config has {field} = None, which no run has"):
+            RunConfig.from_json({**built, field: None}, where="x", built=True)
 
 
 def test_seeds_past_the_largest_seed_are_refused():
@@ -114,7 +122,7 @@ def test_a_built_runs_config_holds_its_tasks_numbers():
 
 
 def test_an_old_checkpoints_config_is_read_as_it_was_meant():
-    now = RunConfig(task="phantom_viapoint", n_rollouts=4, n_elite=0).to_json()
+    now = RunConfig(task="phantom_viapoint", n_rollouts=4, n_elite=0, engine="mjx", method="pi2").to_json()
     before_methods = {k: v for k, v in now.items() if k != "method"}
     assert RunConfig.from_json(before_methods, built=True).method == "pi2"
     named_optimizer = {**before_methods, "optimizer": "pi2-cma"}

@@ -38,6 +38,14 @@ class Registry:
         if entry is not None and not isinstance(entry, str):
             del self._entries[name]
 
+    def name_of(self, cls) -> str:
+        """The name ``cls`` is registered under, or its ``module.path:Class`` (imports nothing)."""
+        reference = f"{cls.__module__}:{cls.__qualname__}"
+        for name, entry in self._entries.items():
+            if entry is cls or entry == reference:
+                return name
+        return reference
+
     def knows(self, name) -> bool:
         """Whether ``name`` is registered, or names a ``module.path:Class`` (imports nothing)."""
         return isinstance(name, str) and (name in self._entries or _is_reference(name))
@@ -60,8 +68,9 @@ class Registry:
             module, _, attr = entry.partition(":")
             try:
                 entry = getattr(importlib.import_module(module), attr)
-            except (ImportError, AttributeError) as err:
-                raise ValueError(f"cannot import the {self.kind} {entry!r}: {err}") from None
+            except Exception as err:  # not found, or the module's own error on import: one line
+                first = str(err).splitlines()[0] if str(err) else ""
+                raise ValueError(f"cannot import the {self.kind} {entry!r}: {type(err).__name__}: {first}") from None
         return entry
 
 

@@ -22,7 +22,8 @@ register = ENGINES.register
 def use_engine(task, engine):
     """The task with its roll-outs run by ``engine``: a name ("mjx", the default, differentiable;
     "mujoco", MuJoCo's C engine on all CPU cores), ``module.path:Class``, an Engine subclass
-    (built with its ``for_task``) or an instance. ValueError (one line) if the task cannot use it."""
+    (built with its ``for_task``) or an instance (used as it is, without ``for_task``'s checks).
+    ValueError (one line) if the task cannot use it."""
     from pi2jax.engines.base import Engine
 
     if not isinstance(engine, Engine):

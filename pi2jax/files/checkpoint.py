@@ -32,7 +32,6 @@ FILE = "checkpoint.npz"
 FORMAT = 3  # meta "format"; a checkpoint without one is of the first format (its meta holds "rows")
 _SHORT = {"elites": "elite"}  # path parts written shorter in member names
 _STATE_DTYPES = ("<f4", "<f8", "<i4", "<i8", "<u4", "|b1")  # what a state's leaves may be
-_MAY_BE_INF = "best_cost"  # a leaf of this name may be +inf (no roll-out seen yet)
 SNAPSHOT_FIELDS = ("q", "q_d", "kp", "sites", "qpos")
 REQUIRED_SNAPSHOT_FIELDS = ("q", "q_d", "kp", "sites")  # checkpoints before "qpos" lack it
 MAX_META_BYTES = 64 << 20  # the JSON meta (a checkpoint of the first format holds every history row)
@@ -323,8 +322,9 @@ def _paths(meta: dict, expect, path) -> dict:
 
 
 def _check_values(data: dict, paths: dict, path) -> None:
-    """Refuse non-finite state values: every float member must be finite, but for the elite slots
-    not filled (``elite_valid`` False) and a best cost of +inf (no roll-out seen yet)."""
+    """Refuse state values a run cannot go on from: theta and the filled elite slots (``elite_valid``)
+    must be finite; any other float member (the best cost, +inf before a roll-out is seen; a
+    method's own state) must not be NaN."""
     valid = data.get("elite_valid")
     for name, parts in paths.items():
         x = data[name]
@@ -338,10 +338,10 @@ def _check_values(data: dict, paths: dict, path) -> None:
                 raise ValueError(f"{path} holds non-finite values in {name} of a valid elite; it "
                                  "cannot be resumed")
             continue
-        allowed = (x == np.inf) if parts[-1] == _MAY_BE_INF else False
-        if not np.all(np.isfinite(x) | allowed):
-            what = "parameters" if parts[0] == "theta" else "values"
-            raise ValueError(f"{path} holds non-finite {what} ({name}); it cannot be resumed")
+        if parts[0] == "theta" and not np.all(np.isfinite(x)):
+            raise ValueError(f"{path} holds non-finite parameters ({name}); it cannot be resumed")
+        if np.any(np.isnan(x)):
+            raise ValueError(f"{path} holds NaN values ({name}); it cannot be resumed")
 
 
 def _nested(arrays: dict, paths: dict) -> dict:

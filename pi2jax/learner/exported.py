@@ -14,8 +14,8 @@ devices the function runs on. Anything else a cost function reads (a module it i
 global changed at run time) is not covered: after such a change, delete the cache directory or pass
 ``export_dir=None``.
 
-Only the ``mjx`` engine is exported: the ``mujoco`` engine calls back into Python, which
-``jax.export`` cannot serialise.
+Only an engine that says it ``exports`` is exported (MJX): the ``mujoco`` engine calls back into
+Python, which ``jax.export`` cannot serialise.
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ from pathlib import Path
 
 import jax
 import numpy as np
+
+import pi2jax
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # pi2jax/: every source file of the package
 _source_digest: str | None = None
@@ -66,7 +68,7 @@ def _describe(value) -> str:
 def fingerprint(task, example_args: tuple, devices: tuple[str, ...], label: str = "") -> str:
     """SHA-256 (hex) of everything that shapes the lowered iteration of ``task`` (see the module)."""
     h = hashlib.sha256()
-    for part in (label, version("pi2jax"), jax.__version__, version("jaxlib"), version("mujoco-mjx"),
+    for part in (label, pi2jax.__version__, jax.__version__, version("jaxlib"), version("mujoco-mjx"),
                  _package_source(), *devices):
         h.update(part.encode())
         h.update(b"\0")

@@ -2,10 +2,12 @@
 
     state, metrics = iteration(task, state, key)        # jit it once per task: ``jit_iteration``
 
-Data flow (Table 1): eps ~ N(0, sigma^2 gamma^n) per group -> vmap over K of [DMP + gain schedule
--> lax.scan(PD + mjx.step)] -> per-step costs (K, N) -> PI² update -> theta + dtheta -> keep the
-best roll-outs for the next update. The noiseless evaluation roll-out of theta (Table 1's last line)
-rides in the same batch as row K + 1, so ``Metrics`` of update n report the policy after n - 1 updates.
+Data flow (Table 1): the task's optimizer's ``ask`` (the method's noise, e.g. eps ~ N(0, sigma^2
+gamma^n) per group) -> vmap over K of [DMP + gain schedule -> the task's engine (MJX: lax.scan of
+PD + mjx.step)] -> per-step costs (K, N) -> ``tell`` (the method's update, theta + dtheta, the best
+roll-outs kept for the next update). The noiseless evaluation roll-out of theta (Table 1's last
+line) rides in the same batch as row K + 1, so ``Metrics`` of update n report the policy after n - 1
+updates.
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ class Metrics(NamedTuple):
     """Per update. cost, components, evaluation: the noiseless roll-out of ``state.theta``, the policy
     whose noisy roll-outs this update used (the policy before the update; it runs in the same batch as
     the K noisy roll-outs, so one compiled physics scan serves both);
-    rollout_costs: (K,) S at t_0 of the K roll-outs (NaN where not usable); n_failed: () roll-outs with NaN/inf cost;
+    rollout_costs: (K + E,) S at t_0 of the K new roll-outs and the E elites (NaN where not usable); n_failed: () roll-outs with NaN/inf cost;
     skipped: () bool, True when no roll-out was usable and theta was left unchanged;
     noise_variance: {group: ()} the variance used (with "pi2-cma": the mean of the covariance's
     diagonal, over DOFs and basis functions)."""
@@ -213,7 +215,7 @@ class CompiledIteration:
     go through jit's C++ dispatch (an ahead-of-time ``Compiled`` object checks each of the ~240
     arguments in Python, another 1-2 ms).
     compile_s: seconds spent tracing, lowering and compiling (less with the persistent cache).
-    export_dir: a directory for the lowered iteration (:mod:`pi2jax.learner.exported`, the ``mjx`` engine only):
+    export_dir: a directory for the lowered iteration (:mod:`pi2jax.learner.exported`; an engine that ``exports`` only):
     a later process with the same task, code and devices loads it instead of tracing; ``from_export``
     says whether this one did. None (default): trace every time.
     """

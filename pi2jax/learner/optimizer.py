@@ -118,6 +118,12 @@ def _as_matrix_shape(shape: tuple) -> tuple[int, int]:
     return math.prod(shape[:-1]), shape[-1]
 
 
+def _path_name(path) -> str:
+    """A leaf's tree path as a group's name: its keys, attribute names or indices joined by "/"."""
+    parts = [str(getattr(k, "key", getattr(k, "name", getattr(k, "idx", k)))) for k in path]
+    return "/".join(parts) or "theta"
+
+
 def _count(value, name: str) -> int:
     """An integer setting (Python or NumPy integer, not a bool) as an int; ValueError otherwise."""
     if isinstance(value, bool):
@@ -179,11 +185,14 @@ def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_o
                          f"({jax.tree.structure(theta)}), got {jax.tree.structure(value)}")
 
     class Layout:
-        """theta's pytree as the methods' groups {str(i): (D, B)}, i its leaves in tree order."""
+        """theta's pytree as the methods' groups {name: (D, B)}, in theta's leaf order, each named
+        by its leaf's tree path ("traj" and "gain" for a task; "a", "b/0" for {"a": .., "b": (..,)};
+        "theta" for one array)."""
 
         def __init__(self, theta):
-            self.leaves, self.treedef = jax.tree.flatten(theta)
-            self.names = [str(i) for i in range(len(self.leaves))]
+            paths, self.treedef = jax.tree_util.tree_flatten_with_path(theta)
+            self.leaves = [leaf for _, leaf in paths]
+            self.names = [_path_name(path) for path, _ in paths]
             self.dtype = jnp.result_type(*self.leaves)
 
         def groups(self, tree, lead: int = 0) -> dict:
@@ -291,7 +300,10 @@ def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_o
         elites = empty._replace(samples=jax.tree.map(
             lambda x: jnp.zeros((n_elite, *per_step, *x.shape), dtype), theta))
         best = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (*per_step, *leaf.shape)), theta)
-        own = method.init_state(layout.groups(theta), layout.params(params))
+        own = jax.tree.map(  # arrays, floats in theta's dtype: a Python number would recompile
+            lambda x: jnp.asarray(x, dtype if jnp.issubdtype(jnp.result_type(x), jnp.floating)
+                                  else jnp.result_type(x)),
+            method.init_state(layout.groups(theta), layout.params(params)))
         return LearnerState(theta, jnp.zeros((), jnp.int32), elites, best, jnp.asarray(jnp.inf, dtype),
                             layout.state_tree(own))
 
@@ -378,10 +390,8 @@ def for_task(task, method=None) -> tuple[Optimizer, PI2Params]:
     from pi2jax.learner.task import GROUPS
 
     spec, params = task.spec, task_params(task)
-    if method is not None and type(methods.resolve(method)) is not type(spec.method):
-        own = methods.resolve(method).default_params()
-        dtype = task.theta0["traj"].dtype
-        params = params._replace(method=jax.tree.map(lambda x: jnp.asarray(x, dtype), own))
+    if method is not None:
+        params = params._replace(method=methods.own_params(task, methods.resolve(method)))
     basis, activations = policy_basis(task)
     opt = _make(basis, activations, spec.n_rollouts, spec.n_elite, spec.noise_per_step,
                 spec.method if method is None else method, key_order=GROUPS)

@@ -74,9 +74,9 @@ class RunConfig:
     n_rollouts: int | None = None
     n_elite: int | None = None
     bound_gain_weights: bool = False
-    engine: str = "mjx"
+    engine: str | None = None
     updates: int = 100
-    method: str = "pi2"
+    method: str | None = None
 
     def __post_init__(self):
         rules = {
@@ -87,9 +87,9 @@ class RunConfig:
             "n_rollouts": _or_none(_int_rule("n_rollouts")),
             "n_elite": _or_none(_int_rule("n_elite")),
             "bound_gain_weights": (lambda v: isinstance(v, bool), "must be True or False"),
-            "engine": (ENGINES.knows, f"must be one of {ENGINES.choices()}"),
+            "engine": _or_none((ENGINES.knows, f"must be one of {ENGINES.choices()}")),
             "updates": _int_rule("updates"),
-            "method": (METHODS.knows, f"must be one of {METHODS.choices()}"),
+            "method": _or_none((METHODS.knows, f"must be one of {METHODS.choices()}")),
         }
         for name, (ok, rule) in rules.items():
             if not ok(getattr(self, name)):
@@ -118,8 +118,8 @@ class RunConfig:
         value of another type or out of its range, is a ValueError of one line that begins with
         ``where`` (e.g. the checkpoint's path). What older checkpoints hold is read as they meant
         it: no "seeds" is one learner, no "method" a PI² run, and "optimizer" is "method".
-        built: the config of a run whose task was built (a checkpoint's), whose n_rollouts and
-        n_elite are numbers, not None."""
+        built: the config of a run whose task was built (a checkpoint's), whose n_rollouts,
+        n_elite, engine and method are the task's, not None."""
         if not isinstance(data, dict):
             raise ValueError(f"{where}: its config is a {type(data).__name__}, not a JSON object")
         data = dict(data)
@@ -139,9 +139,9 @@ class RunConfig:
                 raise ValueError(f"{where}: its config lacks {name!r}")
         try:
             config = cls(**data)
-            for name in ("n_rollouts", "n_elite"):
+            for name in ("n_rollouts", "n_elite", "engine", "method"):
                 if built and data[name] is None:
-                    raise ConfigError(name, None, "a run's config holds its task's number")
+                    raise ConfigError(name, None, "a run's config holds what its task ran with")
         except ConfigError as err:
             raise ValueError(f"{where}: its config has {err.field} = {err.value!r}, which no run has "
                              f"({err.rule})") from None

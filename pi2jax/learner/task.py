@@ -201,13 +201,16 @@ def start_angles(task: Task) -> jax.Array:
 
 
 def replaced_hyper(hyper: Hyper, changes: dict) -> Hyper:
-    """``hyper`` with ``changes`` ({field: value}; dict fields merged key by key), each value cast
-    to the dtype of the value it replaces and checked to have its shape (:meth:`Task.with_hyper`)."""
+    """``hyper`` with ``changes`` ({field: value}; a dict field merged key by key, or one value for
+    all its keys), each value cast to the dtype of the value it replaces and checked to have its
+    shape, then the numbers checked (:meth:`Task.with_hyper`, :func:`hyper_problem`)."""
     fields = dict(hyper._asdict())
     for name, value in changes.items():
         if name not in fields:
             raise ValueError(f"Hyper has no field {name!r}; its fields: {', '.join(fields)}")
         old = fields[name]
+        if isinstance(old, dict) and not isinstance(value, dict) and jax.tree.structure(value).num_nodes == 1:
+            value = dict.fromkeys(old, value)  # one value for every key
         if isinstance(old, dict) and isinstance(value, dict):
             unknown = sorted(set(value) - set(old))
             if unknown:
@@ -217,14 +220,45 @@ def replaced_hyper(hyper: Hyper, changes: dict) -> Hyper:
             fields[name] = jax.tree.map(lambda o, v, n=name: _like(v, o, n), old, value)
         else:
             raise ValueError(f"hyper.{name} is {jax.tree.structure(old)}, got {jax.tree.structure(value)}")
-    for group, s2 in fields["sigma2"].items():
-        if not isinstance(s2, jax.core.Tracer) and not np.all(np.isfinite(s2) & (np.asarray(s2) >= 0)):
-            raise ValueError(f"hyper.sigma2[{group!r}] must be finite and >= 0, got {np.asarray(s2)}")
-    return Hyper(**fields)
+    new = Hyper(**fields)
+    problem = hyper_problem(new)
+    if problem:
+        raise ValueError(problem)
+    return new
+
+
+def hyper_problem(hyper: Hyper) -> str:
+    """What makes ``hyper``'s concrete numbers meaningless for PI² (one line), or "": a negative or
+    non-finite exploration variance, control weight or cost weight (``w_*``), gamma outside
+    (0, 1], h <= 0, gains with K_min < 0 or K_min > K_max. Values inside jit are not looked at."""
+    def values(x):
+        return None if isinstance(x, jax.core.Tracer) else np.asarray(x, float)
+
+    for field in ("sigma2", "control_weight"):
+        for key, v in getattr(hyper, field).items():
+            v = values(v)
+            if v is not None and not np.all(np.isfinite(v) & (v >= 0)):
+                return f"hyper.{field}[{key!r}] must be finite and >= 0, got {v}"
+    for key, v in hyper.cost.items():
+        v = values(v) if key.startswith("w_") else None
+        if v is not None and not np.all(np.isfinite(v) & (v >= 0)):
+            return f"hyper.cost[{key!r}] is a weight: it must be finite and >= 0, got {v}"
+    gamma, h, lo, hi = (values(x) for x in (hyper.gamma, hyper.h, hyper.k_min, hyper.k_max))
+    if gamma is not None and not (np.isfinite(gamma) and 0 < gamma <= 1):
+        return f"hyper.gamma must be in (0, 1], got {gamma}"
+    if h is not None and not (np.isfinite(h) and h > 0):
+        return f"hyper.h must be finite and > 0, got {h}"
+    if lo is not None and hi is not None and not (np.all(np.isfinite(lo) & np.isfinite(hi)) and np.all(lo >= 0)
+                                                  and np.all(lo <= hi)):
+        return f"hyper.k_min and k_max need 0 <= K_min <= K_max, got {lo.tolist()} and {hi.tolist()}"
+    return ""
 
 
 def _like(value, old, name: str):
-    new = jax.numpy.asarray(value, jax.numpy.result_type(old))
+    try:
+        new = jax.numpy.asarray(value, jax.numpy.result_type(old))
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"hyper.{name} takes numbers, got {value!r} ({type(err).__name__})") from None
     if new.shape != np.shape(old):
         raise ValueError(f"hyper.{name} has shape {np.shape(old)}, got a value of shape {new.shape}")
     return new

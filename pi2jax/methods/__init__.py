@@ -25,14 +25,26 @@ def resolve(method):
     Method subclass or an instance; ValueError (one line) otherwise."""
     from pi2jax.methods.base import Method
 
-    if isinstance(method, Method):
-        return method
-    if isinstance(method, type) and issubclass(method, Method):
-        return method()
-    cls = METHODS.get(method)
+    cls = type(method) if isinstance(method, Method) else method
+    if not isinstance(cls, type):
+        cls = METHODS.get(method)
     if not (isinstance(cls, type) and issubclass(cls, Method)):
         raise ValueError(f"{method!r} is not a pi2jax.methods.base.Method subclass")
-    return cls()
+    if cls.weigh is Method.weigh:
+        raise ValueError(f"method {method!r} does not define weigh, the update from its roll-outs")
+    return method if isinstance(method, Method) else cls()
+
+
+def own_params(task, method):
+    """The tunable numbers of ``method`` (a Method) for ``task``: the task's ``hyper.method`` when
+    the task runs that method already, else the method's defaults in the task's dtype."""
+    import jax
+    import jax.numpy as jnp
+
+    if type(method) is type(task.spec.method):
+        return task.hyper.method  # the same method: keep the numbers set on the task
+    dtype = task.theta0["traj"].dtype
+    return jax.tree.map(lambda x: jnp.asarray(x, dtype), method.default_params())
 
 
 def with_method(task, method):
@@ -40,14 +52,7 @@ def with_method(task, method):
     a static field of the spec (another compiled iteration), and the method's own tunable
     numbers as ``task.hyper.method``. ValueError (one line) for an unknown method, or one that
     cannot run with the task's settings (e.g. "pibb" with noise per time step)."""
-    import jax.numpy as jnp
-    import jax
-
     method = resolve(method)
     method.check(task.spec.noise_per_step)
-    dtype = task.theta0["traj"].dtype
-    own = jax.tree.map(lambda x: jnp.asarray(x, dtype), method.default_params())
-    if type(method) is type(task.spec.method):
-        own = task.hyper.method  # the same method: keep the numbers set on the task
     return task.replace(spec=task.spec.replace(method=method),
-                        hyper=task.hyper._replace(method=own))
+                        hyper=task.hyper._replace(method=own_params(task, method)))

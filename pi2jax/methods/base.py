@@ -11,9 +11,10 @@ groups and back, draws the keys, keeps the elites and the best sample; a method 
 - ``adapt``: how its state follows the weighted roll-outs (``tell``);
 - ``exploration``: the variance it reports, {group: ()}.
 
-This is evosax's ``_init`` / ``_ask`` / ``_tell`` split. A new method is one file with a
-:class:`Method` subclass and one line in :data:`pi2jax.methods.REGISTRY` (or a call of
-:func:`pi2jax.methods.register`).
+Groups are named by theta's tree paths: a robot task's are "traj" and "gain". This is evosax's
+``_init`` / ``_ask`` / ``_tell`` split. A new method is one file with a :class:`Method` subclass and
+one line in :data:`pi2jax.methods.METHODS` (or a call of :func:`pi2jax.methods.register`). The
+keys of evosax's ``init`` and ``tell`` reach no hook: the methods draw only in ``noise``.
 """
 
 from __future__ import annotations
@@ -113,7 +114,8 @@ class Method:
 
     def default_params(self):
         """The method's own tunable numbers (a pytree of arrays or floats, e.g. a NamedTuple whose
-        fields are one value each or {group: value}); ``()`` for none."""
+        fields are one value each or {group: value}); ``()`` for none. The optimizer hands a
+        NamedTuple's fields to the hooks as {group: value}, one value per group."""
         return ()
 
     def init_state(self, theta: dict, params: Params):
@@ -134,12 +136,17 @@ class Method:
 
     def weigh(self, theta: dict, eps: dict, state_costs: jax.Array, terminal_costs: jax.Array,
               valid: jax.Array, basis: Basis, params: Params) -> UpdateInfo:
-        """The update from K roll-outs: theta {group: (D, B)}, eps {group: (K, [N,] D, B)},
-        state_costs (K, N), terminal_costs (K,) (0 where not valid), valid (K,) bool."""
+        """The update from the M = K + E roll-outs, the K new ones first, then the E elites:
+        theta {group: (D, B)}, eps {group: (M, [N,] D, B)}, state_costs (M, N), terminal_costs
+        (M,), valid (M,) bool (False: a NaN or inf cost, or an elite slot not filled; its costs
+        are given as 0, so mask them). Returns :class:`pi2jax.maths.pi2.UpdateInfo` with
+        probabilities and cost_to_go (M, N). When no roll-out is valid the driver discards delta."""
         raise NotImplementedError
 
-    def adapt(self, state, info: UpdateInfo, eps: dict, update: jax.Array, params: Params):
-        """The method's state after update n weighed its roll-outs (default: unchanged)."""
+    def adapt(self, state, info: UpdateInfo, eps: dict, valid: jax.Array, update: jax.Array,
+              params: Params):
+        """The method's state after update n weighed its M roll-outs (``weigh``'s info, eps and
+        valid (M,)); default: unchanged."""
         return state
 
 
@@ -164,7 +171,8 @@ def update_with_elites(method: Method, theta: dict, samples: dict, state_costs: 
     eps = jax.tree.map(lambda x, th: x - th, all_samples, theta)
     q_used, phi_used = jnp.where(valid[:, None], q, 0.0), jnp.where(valid, phi, 0.0)
     info = method.weigh(theta, eps, q_used, phi_used, valid, basis, params)
-    new_state = method.adapt(state, info, eps, update, params)
+    info = info._replace(delta=jax.tree.map(lambda d: jnp.where(jnp.any(valid), d, 0.0), info.delta))
+    new_state = method.adapt(state, info, eps, valid, update, params)
     total = jnp.where(valid, info.cost_to_go[:, 0], jnp.inf)
     _, best = jax.lax.top_k(-total, n_elite)
     kept = Elites(jax.tree.map(lambda x: x[best], all_samples), q[best], phi[best], valid[best])
