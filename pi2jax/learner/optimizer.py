@@ -170,6 +170,8 @@ def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_o
         for leaf in jax.tree.leaves(tree):
             if jnp.ndim(leaf) != 2:
                 raise ValueError(f"optimizer: every {label} leaf must be (N, B), got shape {jnp.shape(leaf)}")
+    for leaf in jax.tree.leaves(basis):
+        _check_rank(leaf)
     n_steps = jnp.shape(jax.tree.leaves(basis)[0])[0]
     per_step = (n_steps,) if noise_per_step else ()
     default_params = PI2Params(method=method.default_params())
@@ -373,6 +375,47 @@ def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_o
                                best_cost, told.valid, told.finite)
 
     return Optimizer(init, ask, tell, exploration, default_params, n_rollouts, n_elite, method)
+
+
+def _check_rank(g) -> None:
+    """ValueError (one line) for a concrete basis (N, B) of rank below B: Table 1 projects each
+    step's noise onto g_t, so exploration outside the rows' span is dropped without a trace."""
+    if _concrete(g):
+        g = np.asarray(g, float)
+        rank = int(np.linalg.matrix_rank(g)) if g.size else 0
+        if rank < g.shape[1]:
+            raise ValueError(f"optimizer: a basis (N, B) = {g.shape} has rank {rank} < B = {g.shape[1]}: "
+                             f"PI² would explore only {rank} directions of theta; for one cost per "
+                             "episode use optimizer.episodic(B, ...) (an identity basis)")
+
+
+def episodic(n_params: int, *, n_rollouts: int, n_elite: int = 0, method="pi2") -> Optimizer:
+    """The optimizer of ``method`` for a parameter vector theta (B,) = (n_params,) with one cost per
+    roll-out (a black-box problem): :func:`make` with the identity basis (N = B steps, one per
+    parameter), the cost as the terminal cost; its ``tell(key, population, fitness, state, params)``
+    takes evosax's fitness, (K,). PI²'s update is then reward-weighted averaging of
+    each parameter's noise, sum_k P_k eps_k, with P from the roll-outs' costs (Table 1's
+    probabilities, h = 10): the per-step credit assignment has no steps to act on.
+
+        opt = optimizer.episodic(B, n_rollouts=8)
+        state = opt.init(key, jnp.zeros(B), opt.default_params)
+        population, state = opt.ask(key_ask, state, params)     # (K, B)
+        state, metrics = opt.tell(key_tell, population, fitness, state, params)  # fitness (K,)
+    """
+    b = _count(n_params, "n_params")
+    if b < 1:
+        raise ValueError(f"optimizer: n_params must be an integer >= 1, got {n_params!r}")
+    inner = make(jnp.eye(b), n_rollouts=n_rollouts, n_elite=n_elite, method=method)
+    zeros = jnp.zeros((inner.n_rollouts, b))
+
+    def tell(key, population, fitness, state: LearnerState, params: PI2Params):
+        """fitness: (K,) one cost per roll-out (NaN or inf: the roll-out failed)."""
+        if jnp.shape(fitness) != (inner.n_rollouts,):
+            raise ValueError(f"tell: fitness has shape {jnp.shape(fitness)}, expected (K,) = "
+                             f"({inner.n_rollouts},), one cost per roll-out")
+        return inner.tell(key, population, zeros, state, params, terminal_costs=fitness)
+
+    return inner._replace(tell=tell)
 
 
 def task_params(task) -> PI2Params:
