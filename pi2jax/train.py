@@ -2,7 +2,7 @@
 
 The thin layer around the compiled core: arguments, progress, signals, the run directory. What a run
 keeps and writes is :class:`pi2jax.files.recorder.Recorder`'s; its figures are
-:func:`pi2jax.figures.plots.write_run_figures`'s; its directory's lock and atomic writes are
+:func:`pi2jax.figures.run_figures.write_run_figures`'s; its directory's lock and atomic writes are
 :mod:`pi2jax.files.rundir`'s. No maths here.
 
 A run owns its directory from before it writes anything to its end (:class:`pi2jax.files.rundir.Lock`).
@@ -339,9 +339,9 @@ def _figures(rec, task, snapshots):
     """The run's figures (matplotlib is imported here only: --no-plots never loads it)."""
     if not distributed.is_main():
         return
-    from pi2jax.figures import plots
+    from pi2jax.figures import run_figures
 
-    plots.write_run_figures(rec.out, rec.dirs, task, rec.rows, snapshots, rec.seeds)
+    run_figures.write_run_figures(rec.out, rec.dirs, task, rec.rows, snapshots, rec.seeds)
 
 
 def _write_failed(err: OSError, out: Path) -> int:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pi2jax.learner import display
-from pi2jax.figures import plots
+from pi2jax.figures import plots, run_figures
 from pi2jax.learner.display import ObjectAngle, SuccessTerm, ViaPoints
 from pi2jax.learner.task import TaskInfo
 from pi2jax.tasks import build, mjcf
@@ -88,7 +88,7 @@ def _lines(fig, gid):
 def test_a_user_task_gets_the_object_figure_it_declares(tmp_path, lid_task):
     assert lid_task.info.components == ("gain", "lid")
     snaps = {0: _snapshot(None), 3: _snapshot(40)}
-    figs = plots.write_run_figures(tmp_path, [tmp_path], lid_task, [_rows([40.0, 20.0, 5.0, 0.0])],
+    figs = run_figures.write_run_figures(tmp_path, [tmp_path], lid_task, [_rows([40.0, 20.0, 5.0, 0.0])],
                                    [snaps], [0])
     assert {p.name for p in tmp_path.glob("*.png")} == {
         "learning_curve.png", "trajectories.png", "gain_schedules.png", "object_angle.png"}
@@ -109,7 +109,7 @@ def test_a_user_task_gets_the_object_figure_it_declares(tmp_path, lid_task):
 def test_a_task_without_the_declaration_gets_no_object_figure(tmp_path, lid_task):
     plain = lid_task.replace_info(name="lid_task_plain", display=())
     snaps = {0: _snapshot(None), 3: _snapshot(40)}
-    figs = plots.write_run_figures(tmp_path, [tmp_path], plain, [_rows([40.0, 0.0])], [snaps], [0])
+    figs = run_figures.write_run_figures(tmp_path, [tmp_path], plain, [_rows([40.0, 0.0])], [snaps], [0])
     assert {p.name for p in tmp_path.glob("*.png")} == {
         "learning_curve.png", "trajectories.png", "gain_schedules.png"}
     assert set(figs) == set(tmp_path.glob("*.png"))
@@ -123,7 +123,7 @@ def test_declared_via_points_are_drawn(tmp_path, lid_task):
                      positions=((0.2, 0.1, 0.0), (0.1, 0.2, 0.0)))
     task = lid_task.replace_info(figures=("trajectories", "end_effector_paths"), display=(vias,))
     snaps = {0: _snapshot(None), 3: _snapshot(None)}
-    figs = plots.write_figures(tmp_path, task, _rows([40.0, 0.0]), snaps)
+    figs = run_figures.write_figures(tmp_path, task, _rows([40.0, 0.0]), snaps)
     traj = figs[tmp_path / "trajectories.png"]
     times = sorted(line.get_xdata()[0] for line in _lines(traj, "via-point times"))
     assert times == [0.3, 0.3, 0.6, 0.6]  # on the angle and the gain panel
@@ -161,13 +161,14 @@ def test_declarations_are_checked_and_hashable():
 
 
 def test_plots_imports_no_task_and_display_imports_neither_jax_nor_matplotlib():
-    source = Path(plots.__file__).read_text()
-    imported = {alias.name for node in ast.walk(ast.parse(source))
-                if isinstance(node, ast.Import) for alias in node.names}
-    imported |= {node.module for node in ast.walk(ast.parse(source))
-                 if isinstance(node, ast.ImportFrom) and node.module}
-    assert not [m for m in imported if m.startswith("pi2jax.tasks")]
-    assert "hyper.cost" not in source and ".cost[" not in source
+    for module in (plots, run_figures):  # the figures, and which of them a run gets
+        source = Path(module.__file__).read_text()
+        imported = {alias.name for node in ast.walk(ast.parse(source))
+                    if isinstance(node, ast.Import) for alias in node.names}
+        imported |= {node.module for node in ast.walk(ast.parse(source))
+                     if isinstance(node, ast.ImportFrom) and node.module}
+        assert not [m for m in imported if m.startswith("pi2jax.tasks")]
+        assert "hyper.cost" not in source and ".cost[" not in source
     code = "import sys, pi2jax.learner.display; print('jax' in sys.modules, 'matplotlib' in sys.modules)"
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr

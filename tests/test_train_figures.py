@@ -1,4 +1,4 @@
-"""The CLI's figures (pi2jax.figures.plots.write_figures, write_run_figures) from synthetic histories and
+"""The CLI's figures (pi2jax.figures.run_figures.write_figures, write_run_figures) from synthetic histories and
 snapshots (no training): which PNGs a switch-, door- or via-point-like task gets from what its
 TaskInfo.display declares, their markers, and snapshots with and without "qpos"."""
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pi2jax.files import checkpoint
-from pi2jax.figures import plots
+from pi2jax.figures import plots, run_figures
 from pi2jax.learner.display import ObjectAngle, SuccessTerm, ViaPoints
 from pi2jax.learner.task import TaskInfo
 
@@ -72,7 +72,7 @@ def door_task():
 def test_switch_figures(tmp_path, switch_task):
     snaps = {0: _snapshot(3, 4, 3, None, 0.2), 4: _snapshot(3, 4, 3, 120, 1.0),
              6: _snapshot(3, 4, 3, 100, 2.0)}
-    plots.write_figures(tmp_path, switch_task, _rows("switch", [500.0, 500.0, 0.0]), snaps)
+    run_figures.write_figures(tmp_path, switch_task, _rows("switch", [500.0, 500.0, 0.0]), snaps)
     for png in ("learning_curve", "trajectories", "gain_schedules", "object_angle"):
         assert (tmp_path / f"{png}.png").read_bytes()[:4] == b"\x89PNG"
     assert plt.get_fignums() == []
@@ -81,7 +81,7 @@ def test_switch_figures(tmp_path, switch_task):
 @pytest.mark.slow  # full tier: the default tier draws the Phantom's figures
 def test_door_figures_are_readable(tmp_path, door_task):
     snaps = {0: _snapshot(7, 8, 7, None, 10.0), 6: _snapshot(7, 8, 7, 50, 30.0)}
-    plots.write_figures(tmp_path, door_task, _rows("door", [3000.0, 400.0, 0.0]), snaps)
+    run_figures.write_figures(tmp_path, door_task, _rows("door", [3000.0, 400.0, 0.0]), snaps)
     for png in ("trajectories", "gain_schedules", "object_angle", "learning_curve"):
         assert plt.imread(tmp_path / f"{png}.png").shape[1] <= plots.MAX_WIDTH_IN * plots.DPI
 
@@ -89,62 +89,62 @@ def test_door_figures_are_readable(tmp_path, door_task):
 def test_marks_limits_and_success_of_a_door(door_task):
     snaps = {0: _snapshot(7, 8, 7, None, 10.0), 30: _snapshot(7, 8, 7, 80, 20.0),
              100: _snapshot(7, 8, 7, 50, 30.0)}
-    styles = plots._snapshot_styles(sorted(snaps))
+    styles = run_figures._snapshot_styles(sorted(snaps))
     assert styles == {0: "thin", 30: "dashed", 100: "thick"}
-    (obj,) = plots._declared(door_task.info, ObjectAngle)
+    (obj,) = run_figures._declared(door_task.info, ObjectAngle)
     assert obj.name == "door" and obj.threshold == pytest.approx(0.3)
-    angles = plots._object_angles(obj, snaps)
-    marks = plots._onset_marks(obj, angles, styles, DT)
+    angles = run_figures._object_angles(obj, snaps)
+    marks = run_figures._onset_marks(obj, angles, styles, DT)
     # opening 0.01 rad per step: past 0.005 rad one step after the onset
     assert marks == [("door moves (update 30)", pytest.approx(0.81), "dashed"),
                      ("door moves (update 100)", pytest.approx(0.51), "thick")]
-    assert plots._joint_limits(door_task) == [(-0.8, 3.0)] * 7
+    assert run_figures._joint_limits(door_task) == [(-0.8, 3.0)] * 7
     history = {"cost_door": np.zeros(2)}
-    assert plots._success_column(door_task.info, history) == "cost_door"
-    assert plots._success_column(door_task.info, {}) is None
+    assert run_figures._success_column(door_task.info, history) == "cost_door"
+    assert run_figures._success_column(door_task.info, {}) is None
 
 
 def test_lever_moves_either_way_and_via_point_marks(switch_task, door_task):
-    (obj,) = plots._declared(switch_task.info, ObjectAngle)
+    (obj,) = run_figures._declared(switch_task.info, ObjectAngle)
     lever = np.zeros(N)
     lever[40:] = -0.05  # the lever is pushed back: it moved
     assert obj.name == "lever" and obj.onset(lever) == 40
     assert obj.onset(np.full(N, 0.01)) is None
-    (door,) = plots._declared(door_task.info, ObjectAngle)
+    (door,) = run_figures._declared(door_task.info, ObjectAngle)
     assert door.onset(lever) is None and door.onset(-lever) == 40  # a door moves when it opens
-    assert plots._declared(switch_task.info, ViaPoints) == []
-    assert plots._via_marks([ViaPoints(times=(0.5,))]) == [("via-point", 0.5, None)]
+    assert run_figures._declared(switch_task.info, ViaPoints) == []
+    assert run_figures._via_marks([ViaPoints(times=(0.5,))]) == [("via-point", 0.5, None)]
     per_joint = ViaPoints(times=np.array([10, 20]) * DT, joints=np.array([0, 1]),
                           angles=np.array([0.1, 0.2]))
-    assert plots._via_marks([per_joint]) == [("via-point times", 10 * DT, None),
+    assert run_figures._via_marks([per_joint]) == [("via-point times", 10 * DT, None),
                                              ("via-point times", 20 * DT, None)]
-    assert plots._joint_via_points([per_joint]) == [(0, 0.1, 0.1), (1, 0.2, 0.2)]
+    assert run_figures._joint_via_points([per_joint]) == [(0, 0.1, 0.1), (1, 0.2, 0.2)]
     named = ViaPoints(times=(0.1,), label="touch")
-    assert plots._via_marks([per_joint, named])[-1] == ("touch", 0.1, None)
+    assert run_figures._via_marks([per_joint, named])[-1] == ("touch", 0.1, None)
 
 
 @pytest.mark.slow  # full tier: the default tier draws the Phantom's figures
 def test_snapshots_without_qpos_skip_the_object_angle(tmp_path, switch_task):
     old = {u: {k: v for k, v in _snapshot(3, 4, 3, 100, 1.0).items() if k != "qpos"}
            for u in (0, 6)}
-    plots.write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0]), old)
+    run_figures.write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0]), old)
     assert (tmp_path / "trajectories.png").exists() and not (tmp_path / "object_angle.png").exists()
     mixed = {**old, 8: _snapshot(3, 4, 3, 100, 1.0)}
-    plots.write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0, 0.0]), mixed)
+    run_figures.write_figures(tmp_path, switch_task, _rows("switch", [500.0, 0.0, 0.0]), mixed)
     assert (tmp_path / "object_angle.png").exists()
 
 
 def test_run_figures_of_one_and_of_several_learners(tmp_path, switch_task):
     snaps = {0: _snapshot(3, 4, 3, None, 0.2), 2: _snapshot(3, 4, 3, 100, 1.0)}
     rows = _rows("switch", [500.0, 200.0, 0.0])
-    plots.write_run_figures(tmp_path, [tmp_path], switch_task, [rows], [snaps], [0])
+    run_figures.write_run_figures(tmp_path, [tmp_path], switch_task, [rows], [snaps], [0])
     assert {p.name for p in tmp_path.glob("*.png")} == {
         "learning_curve.png", "trajectories.png", "gain_schedules.png", "object_angle.png"}
     out = tmp_path / "seeds"
     dirs = [out / "seed_3", out / "seed_4"]
     for d in dirs:
         d.mkdir(parents=True)
-    plots.write_run_figures(out, dirs, switch_task, [rows, rows[:2]], [snaps, snaps], [3, 4])
+    run_figures.write_run_figures(out, dirs, switch_task, [rows, rows[:2]], [snaps, snaps], [3, 4])
     assert [p.name for p in out.glob("*.png")] == ["learning_curve.png"]  # median and quartiles
     for d in dirs:
         assert (d / "learning_curve.png").exists() and (d / "trajectories.png").exists()

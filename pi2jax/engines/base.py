@@ -14,6 +14,7 @@ from typing import ClassVar
 
 import jax
 
+from pi2jax.base.sharding import shard_rollouts
 from pi2jax.physics.rollout import Plan, Record
 
 
@@ -52,8 +53,4 @@ class Engine:
         """``fn(task, sample)`` mapped over the leading axis of ``sample``: ``jax.vmap``, split
         over ``mesh`` when the engine shards and a mesh is given."""
         batch = jax.vmap(fn, in_axes=(None, 0))
-        if mesh is not None and self.shards:
-            from pi2jax.base.sharding import shard_rollouts
-
-            batch = shard_rollouts(batch, mesh)
-        return batch
+        return shard_rollouts(batch, mesh) if mesh is not None and self.shards else batch

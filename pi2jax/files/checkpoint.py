@@ -26,6 +26,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from pi2jax.base.tree_paths import path_parts
 from pi2jax.files import npy_entries, rundir
 
 FILE = "checkpoint.npz"
@@ -66,20 +67,13 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed,
     return path
 
 
-def _part(key) -> str:
-    for attr in ("name", "key", "idx"):
-        if hasattr(key, attr):
-            return str(getattr(key, attr))
-    return str(key)
-
-
 def state_paths(state) -> dict[str, tuple[str, ...]]:
     """{member name: the leaf's tree path as text parts}, in ``jax.tree.leaves`` order, of a state
     pytree (NamedTuples, dicts, tuples of arrays; None leaves have no member). ValueError when a
     part is not a plain name or two paths give one member name."""
     out = {}
     for path, _ in jax.tree_util.tree_flatten_with_path(state)[0]:
-        parts = tuple(_part(k) for k in path)
+        parts = path_parts(path)
         name = "_".join(_SHORT.get(p, p) for p in parts)
         plain = all(p and p.isascii() and p.replace("_", "").isalnum() for p in parts)
         if not plain or name in out:

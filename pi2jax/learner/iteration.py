@@ -59,7 +59,8 @@ class Metrics(NamedTuple):
     """Per update. cost, components, evaluation: the noiseless roll-out of ``state.theta``, the policy
     whose noisy roll-outs this update used (the policy before the update; it runs in the same batch as
     the K noisy roll-outs, so one compiled physics scan serves both);
-    rollout_costs: (K + E,) S at t_0 of the K new roll-outs and the E elites (NaN where not usable); n_failed: () roll-outs with NaN/inf cost;
+    rollout_costs: (K + E,) S at t_0 of the K new roll-outs and the E elites (NaN where not usable);
+    n_failed: () roll-outs with NaN/inf cost;
     skipped: () bool, True when no roll-out was usable and theta was left unchanged;
     noise_variance: {group: ()} the variance used (with "pi2-cma": the mean of the covariance's
     diagonal, over DOFs and basis functions)."""

@@ -37,6 +37,7 @@ import numpy as np
 import optax
 
 from pi2jax import methods
+from pi2jax.base.tree_paths import path_parts
 from pi2jax.methods.base import Basis, Elites, Params, no_elites, update_with_elites
 
 
@@ -120,8 +121,7 @@ def _as_matrix_shape(shape: tuple) -> tuple[int, int]:
 
 def _path_name(path) -> str:
     """A leaf's tree path as a group's name: its keys, attribute names or indices joined by "/"."""
-    parts = [str(getattr(k, "key", getattr(k, "name", getattr(k, "idx", k)))) for k in path]
-    return "/".join(parts) or "theta"
+    return "/".join(path_parts(path)) or "theta"
 
 
 def _count(value, name: str) -> int:
@@ -155,8 +155,8 @@ def make(basis, activations=None, *, n_rollouts: int, n_elite: int = 0,
 
 
 def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_order):
-    """:func:`make`; key_order: for a dict theta, its keys in the order the key is split for their
-    noise (the robot tasks': ("traj", "gain")); None: theta's leaves in tree order."""
+    """:func:`make`; key_order: the groups' names in the order the key is split for their noise
+    (the robot tasks': ("traj", "gain")); None: theta's leaves in tree order."""
     method = methods.resolve(method)
     method.check(noise_per_step)
     n_rollouts, n_elite = _count(n_rollouts, "n_rollouts"), _count(n_elite, "n_elite")
@@ -192,6 +192,7 @@ def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_o
         "theta" for one array)."""
 
         def __init__(self, theta):
+            self.theta = theta
             paths, self.treedef = jax.tree_util.tree_flatten_with_path(theta)
             self.leaves = [leaf for _, leaf in paths]
             self.names = [_path_name(path) for path, _ in paths]
@@ -212,7 +213,7 @@ def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_o
 
         def per_group(self, value, what):
             """A setting (one value or like theta) as {group: value in theta's dtype}."""
-            leaves = jax.tree.leaves(per_leaf(value, self.treedef.unflatten(self.leaves), what))
+            leaves = jax.tree.leaves(per_leaf(value, self.theta, what))
             return {n: jnp.asarray(v, self.dtype) for n, v in zip(self.names, leaves)}
 
         def params(self, params: PI2Params) -> Params:
@@ -247,21 +248,18 @@ def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_o
                         for n, th in zip(self.names, self.leaves)])
             return state._replace(**changed)
 
-        def keys(self, key, theta) -> dict:
+        def keys(self, key) -> dict:
+            """One key per group, split in theta's leaf order, or in ``key_order`` (group names)."""
             keys = jax.random.split(key, len(self.leaves))
-            if key_order is None:
-                return dict(zip(self.names, keys))
-            order = [key_order.index(k) for k in sorted(theta)]  # a dict's leaves: sorted keys
-            return {n: keys[i] for n, i in zip(self.names, order)}
+            order = self.names if key_order is None else key_order
+            return {n: keys[order.index(n)] for n in self.names}
 
         def sample_shapes(self, n: int) -> dict:
             return {name: (n, *per_step, *_as_matrix_shape(jnp.shape(th)))
                     for name, th in zip(self.names, self.leaves)}
 
-    def basis_groups(layout: Layout, theta) -> Basis:
-        g = [jnp.asarray(b, layout.dtype) for b in jax.tree.leaves(per_leaf(basis, theta, "basis"))]
-        w = [jnp.asarray(b, layout.dtype) for b in jax.tree.leaves(per_leaf(activations, theta, "activations"))]
-        return Basis(dict(zip(layout.names, g)), dict(zip(layout.names, w)))
+    def basis_groups(layout: Layout) -> Basis:
+        return Basis(layout.per_group(basis, "basis"), layout.per_group(activations, "activations"))
 
     def check_theta(theta):
         for path, leaf in jax.tree_util.tree_leaves_with_path(theta):
@@ -314,7 +312,7 @@ def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_o
         check_params(params)
         layout = Layout(state.theta)
         theta = layout.groups(state.theta)
-        eps = method.noise(layout.keys(key, state.theta), theta, state.update,
+        eps = method.noise(layout.keys(key), theta, state.update,
                            layout.state_groups(state.method_state), layout.params(params),
                            layout.sample_shapes(n_rollouts))
         samples = {g: theta[g] + eps[g] for g in theta}
@@ -359,7 +357,7 @@ def _make(basis, activations, n_rollouts, n_elite, noise_per_step, method, key_o
         lead = 1 + len(per_step)
         elites = state.elites._replace(samples=layout.groups(state.elites.samples, lead))
         told = update_with_elites(method, layout.groups(theta), layout.groups(samples, lead), costs, phi,
-                                  elites, basis_groups(layout, theta), layout.params(params), state.update,
+                                  elites, basis_groups(layout), layout.params(params), state.update,
                                   layout.state_groups(state.method_state))
         delta = layout.tree(told.delta)
         kept = told.elites._replace(samples=layout.tree(told.elites.samples, lead))
