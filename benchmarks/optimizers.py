@@ -1,16 +1,16 @@
 """PI² against the black-box optimizers a user would pick instead, on the same tasks and budgets.
 
     python -m benchmarks.optimizers                     # all five tasks, 10 seeds, the paper's budget
-    python -m benchmarks.optimizers --budget-factor 5   # the same, run to 5x the budget (both reported)
+    python -m benchmarks.optimizers --budget-factor 5   # the same, run to 5x the budget (1x and 5x reported)
     python -m benchmarks.optimizers --quick             # CI: the example task, 3 seeds, 20 % budget
-    python -m benchmarks.optimizers --report benchmarks/results/optimizers.json   # its tables and figure again
+    python -m benchmarks.optimizers --report benchmarks/results/optimizers.json   # its tables and figures again
 
 Every method starts from the task's theta0 and spends the same roll-out budget, the task's default
-updates (100) x K new roll-outs:
+updates (100) x K new roll-outs, or F times that (--budget-factor F; 1x, 5x and 10x up to F are
+reported):
   pi2          pi2jax.learner.optimizer.make with the task's K, elites, sigma2 per group, gamma and h; it is
                told the per-step costs (K, N); its E reused elites cost no roll-outs
-  pibb         the same with method="pibb" (PI^BB: one probability per roll-out from its total cost)
-  pi2-cma      the same with method="pi2-cma" (PI²'s mean update, an adapted covariance per DOF)
+  pibb, pi2-cma, pi2-csa, ...   the same with each registered method (pi2jax.methods.METHODS)
   pycma        CMA-ES from pycma (``cma``), one CMAEvolutionStrategy per seed in a Python loop
   evosax-cma   evosax's CMA_ES, vmapped over seeds
   evosax-snes  evosax's SNES (separable NES), vmapped over seeds
@@ -18,17 +18,17 @@ With --decay-over-run, PI²'s methods use gamma^(1/F) for --budget-factor F inst
 The peers see theta - theta0 of every group with sigma2 > 0 in units of sqrt(sigma2_group), PI²'s
 own exploration scale, as one flat vector (a group PI² does not explore, as the switch's
 trajectory, stays at theta0), and minimise the total cost S = sum_t q_t + phi_N. Their population
-is lambda = k (K + 1) - 1 for the k that brings lambda nearest pycma's default 4 + 3 ln n (so that
-a generation fills whole batches) and their initial step size sigma0 is chosen per task by a sweep
-(SWEEP) on other seeds, at the paper's budget, by the median final cost. The noiseless roll-out of
-each method's mean (PI²'s evaluation roll-out; the CMA/ES mean) after every generation is
-reporting, for every method, and not counted; it costs one roll-out per generation and seed, which
-the output states as a share of the roll-outs simulated.
+lambda (K + 1, 2 (K + 1) and the default, the k (K + 1) - 1 nearest pycma's 4 + 3 ln n) and
+initial step size sigma0 (SWEEP, extended at an end that wins) are swept on the seeds 100, 101,
+... (never the evaluation seeds) and chosen for each reported budget by the median cost of the
+mean at it. The noiseless roll-out of each method's mean (PI²'s evaluation roll-out; the CMA/ES
+mean) after every generation is reporting, for every method, and not counted; it costs one
+roll-out per generation and seed, which the output states as a share of the roll-outs simulated.
 
 One batched roll-out function per task is compiled (pi2jax.learner.iteration.roll_out vmapped over rows,
 the rows of all seeds and the whole population stacked, padded to whole chunks), and every method
 is run as ask/tell around it. Needs the optional dependencies: pip install ".[compare]".
-Writes benchmarks/results/optimizers[-quick].json and .png.
+Writes OUT/optimizers[-quick].json, .md, .png and -exploration.png.
 """
 
 from __future__ import annotations
@@ -43,11 +43,13 @@ from pathlib import Path
 import numpy as np
 
 from pi2jax import cli
+from pi2jax.methods import METHODS
 
 TASK_NAMES = ("phantom_viapoint", "kuka_viapoint", "phantom_switch", "cbi_door", "examples.planar_dwell:make_task")
-PI2_METHODS = ("pi2", "pibb", "pi2-cma")  # pi2jax.learner.optimizer.make(..., method=)
+PI2_METHODS = METHODS.names()  # pi2jax.learner.optimizer.make(..., method=): the registered methods
 PEERS = ("pycma", "evosax-cma", "evosax-snes")
-SWEEP = (0.3, 1.0, 3.0, 10.0)  # sigma0 in units of sqrt(sigma2_group)
+SWEEP = (0.3, 1.0, 3.0, 10.0)  # sigma0 in units of sqrt(sigma2_group); extended at an end that wins
+SWEEP_FIRST_SEED = 100  # the sweeps' seeds are 100, 101, ...: never the evaluation seeds 0-9
 FRACTIONS = (0.2, 0.5, 1.0)
 DEFAULT_UPDATES = 100  # the paper's, every task's default (python -m pi2jax.train)
 # What each task's summary says about success (key, label, format); "success" is 1/0 where it exists.
@@ -168,6 +170,16 @@ class Coordinates:
         self.groups = [g for g in sorted(self.theta0) if self.scale[g] > 0]
         self.n = sum(self.theta0[g].size for g in self.groups)
 
+    def group_variances(self, variances: np.ndarray) -> dict:
+        """{group: (L,)} the mean over a group's coordinates of the variances (L, n) of x: the
+        peers' exploration in units of the task's sigma2_group."""
+        out, i = {}, 0
+        for g in self.groups:
+            size = self.theta0[g].size
+            out[g] = np.asarray(variances)[:, i:i + size].mean(-1)
+            i += size
+        return out
+
     def theta(self, x: np.ndarray) -> dict:
         """x (..., n) -> {group: (..., D, B)} float32."""
         x = np.asarray(x, np.float64)
@@ -216,6 +228,7 @@ class PI2Method:
         split = jax.vmap(jax.random.split)
         self._ask = jax.jit(lambda keys, st, p: (split(keys)[:, 0], *jax.vmap(opt.ask, (0, 0, None))(split(keys)[:, 1], st, p)))
         self._tell = jax.jit(jax.vmap(lambda s, q, st, p, phi: opt.tell(None, s, q, st, p, phi)[0], (0, 0, 0, None, 0)))
+        self._exploration = jax.jit(jax.vmap(opt.exploration, (0, None)))
         self._samples = None
 
     def mean(self) -> dict:
@@ -227,6 +240,12 @@ class PI2Method:
 
     def tell(self, q: np.ndarray, phi: np.ndarray) -> None:
         self.state = self._tell(self._samples, q, self.state, self.params, phi)
+
+    def exploration(self) -> dict:
+        """{group: (L,)} the variance the next ask explores with, over the task's sigma2_group."""
+        v = self._exploration(self.state, self.params)
+        return {g: np.asarray(v[g]) / float(self.params.sigma2[g]) for g in v
+                if float(self.params.sigma2[g]) > 0}
 
 
 def _fitness(q: np.ndarray, phi: np.ndarray) -> np.ndarray:
@@ -260,6 +279,9 @@ class PycmaMethod:
             if not e.stop():
                 e.tell(list(x), list(fi))
         self.stopped = sum(bool(e.stop()) for e in self.es)
+
+    def exploration(self) -> dict:
+        return self.coords.group_variances(np.stack([np.asarray(e.stds) ** 2 for e in self.es]))
 
 
 class EvosaxMethod:
@@ -304,10 +326,18 @@ class EvosaxMethod:
 
         self.keys, self.state = self._tell(self.keys, self._x, jnp.asarray(_fitness(q, phi), jnp.float32), self.state, self.params)
 
+    def exploration(self) -> dict:
+        std = np.asarray(self.state.std, np.float64)
+        if hasattr(self.state, "C"):  # CMA-ES: sigma^2 diag(C)
+            var = std[:, None] ** 2 * np.diagonal(np.asarray(self.state.C, np.float64), axis1=1, axis2=2)
+        else:  # SNES: one std per coordinate
+            var = std ** 2
+        return self.coords.group_variances(var)
 
-def make_method(name: str, task, coords, seeds, sigma0s=None, gamma_power: float = 1.0):
+
+def make_method(name: str, task, coords, seeds, sigma0s=None, gamma_power: float = 1.0, population=None):
     if name in PEERS:
-        population = peer_population(coords.n, task.spec.n_rollouts)
+        population = population or peer_population(coords.n, task.spec.n_rollouts)
         if name == "pycma":
             return PycmaMethod(coords, population, seeds, sigma0s)
         return EvosaxMethod({"evosax-cma": "CMA_ES", "evosax-snes": "SNES"}[name], coords, population, seeds, sigma0s)
@@ -321,7 +351,7 @@ def run_method(method, rollouts: Rollouts, budget: int, keep_at=()) -> dict:
     pop = method.population
     n_gen = budget // pop
     keep_gen = {min(b // pop, n_gen) for b in keep_at}
-    costs, kept, first_s = [], {}, None
+    costs, kept, first_s, explored = [], {}, None, []
     t0, phys0 = time.perf_counter(), rollouts.seconds
     for gen in range(n_gen + 1):
         if gen == 1:
@@ -334,6 +364,7 @@ def run_method(method, rollouts: Rollouts, budget: int, keep_at=()) -> dict:
             q, phi = rollouts(mean)
             costs.append(q.astype(np.float64).sum(-1) + phi)
             break
+        explored.append(method.exploration())
         samples = method.ask()
         rows = {g: np.concatenate([samples[g].reshape(-1, *samples[g].shape[2:]), mean[g]]) for g in samples}
         q, phi = rollouts(rows)
@@ -341,7 +372,8 @@ def run_method(method, rollouts: Rollouts, budget: int, keep_at=()) -> dict:
         costs.append(q[n_new:].astype(np.float64).sum(-1) + phi[n_new:])
         method.tell(q[:n_new].reshape(n_learners, pop, -1), phi[:n_new].reshape(n_learners, pop))
     wall = time.perf_counter() - t0
-    return {"counts": np.arange(n_gen + 1) * pop, "costs": np.stack(costs, 1), "kept": kept,
+    exploration = {g: np.median(np.stack([e[g] for e in explored], 1), axis=0) for g in explored[0]} if explored else {}
+    return {"counts": np.arange(n_gen + 1) * pop, "costs": np.stack(costs, 1), "kept": kept, "exploration": exploration,
             "wall_s": wall, "physics_s": rollouts.seconds - phys0, "first_generation_s": first_s}
 
 
@@ -353,6 +385,68 @@ def at_budget(counts: np.ndarray, costs: np.ndarray, b: float) -> np.ndarray:
 # --------------------------------------------------------------------------- one task
 
 
+def reported_factors(factor: int) -> list[int]:
+    """The budgets a run to ``factor`` x the paper's reports: 1x, 5x and 10x up to it, and itself."""
+    return sorted({f for f in (1, 5, 10) if f <= factor} | {factor})
+
+
+def peer_populations(n: int, k: int) -> list[int]:
+    """The peers' populations swept: K + 1, 2 (K + 1) and the default (:func:`peer_population`),
+    each at least 4 (CMA-ES recombines the best half, mu >= 2)."""
+    return sorted({max(4, k + 1), max(4, 2 * (k + 1)), peer_population(n, k)})
+
+
+def run_key(name: str, config) -> str:
+    """A run's name in the report: "pi2", or "evosax-snes lambda=6 sigma0=3"."""
+    return name if config is None else f"{name} lambda={config[0]} sigma0={config[1]:g}"
+
+
+def sweep_peer(name, task, coords, rollouts, seeds, populations, grid, budgets, log, extend=2) -> dict:
+    """A peer's sweep on ``seeds``: every population x sigma0 of the grid, run to the largest
+    budget; for each budget the pair with the lowest median cost of the mean at it. When a chosen
+    sigma0 is at an end of the grid, the grid is extended by a factor sqrt(10) there (at most
+    ``extend`` times), as a careful user would. Returns the medians {"lambda sigma0": {factor: median}},
+    the chosen [lambda, sigma0] per factor, the grid and the seeds."""
+    last = max(budgets.values())
+    medians, wall = {}, 0.0
+
+    def run(values):
+        nonlocal wall
+        for pop in populations:
+            method = make_method(name, task, coords, seeds * len(values), [v for v in values for _ in seeds],
+                                 population=pop)
+            r = run_method(method, rollouts, last)
+            wall += r["wall_s"]
+            for i, v in enumerate(values):
+                rows = slice(i * len(seeds), (i + 1) * len(seeds))
+                medians[f"{pop} {v:g}"] = {str(f): float(np.median(at_budget(r["counts"], r["costs"][rows], b)))
+                                           for f, b in budgets.items()}
+
+    def choose():
+        return {str(f): min(((int(key.split()[0]), float(key.split()[1])) for key in medians),
+                            key=lambda c: medians[f"{c[0]} {c[1]:g}"][str(f)]) for f in budgets}
+
+    grid = sorted(grid)
+    run(grid)
+    for _ in range(extend):
+        chosen = choose()
+        wider = set()
+        for _, sigma0 in chosen.values():
+            if sigma0 == grid[-1]:
+                wider.add(float(f"{grid[-1] * math.sqrt(10):.2g}"))
+            if sigma0 == grid[0]:
+                wider.add(float(f"{grid[0] / math.sqrt(10):.2g}"))
+        if not wider:
+            break
+        run(sorted(wider))
+        grid = sorted(set(grid) | wider)
+    chosen = choose()
+    log(f"  sweep {name:12s} ({len(populations)} populations x {len(grid)} sigma0, {wall:.0f} s): " + "; ".join(
+        f"{f}x lambda={c[0]} sigma0={c[1]:g}" for f, c in chosen.items()))
+    return {"sigma0": grid, "populations": populations, "median_cost": medians,
+            "chosen": {f: list(c) for f, c in chosen.items()}, "seeds": seeds, "wall_s": wall}
+
+
 def bench_task(task_name: str, args, log) -> dict:
     from pi2jax.engines import use_engine
     from pi2jax.tasks import make_task
@@ -362,7 +456,7 @@ def bench_task(task_name: str, args, log) -> dict:
     k = task.spec.n_rollouts
     budget = round(args.updates * k)
     max_budget = round(args.updates * args.budget_factor * k)
-    seeds = list(range(args.seeds))
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     coords = Coordinates(task)
     pop = peer_population(coords.n, k)
     chunk = args.chunk or 2 * (k + 1)  # an even number of learners fills whole chunks
@@ -373,39 +467,54 @@ def bench_task(task_name: str, args, log) -> dict:
     out = {"task": task_name, "K": k, "E": task.spec.n_elite, "N": task.spec.dmp.n_steps, "n_peer": coords.n,
            "peer_groups": coords.groups, "lambda": pop, "budget": budget, "max_budget": max_budget,
            "compile_s": rollouts.compile_s, "chunk": chunk, "sweep": {}, "methods": {}}
-    # The peers' sigma0, from a sweep on other seeds at the paper's budget.
-    sweep_seeds = list(range(100, 100 + args.sweep_seeds))
-    chosen = {}
+    # The peers' population and sigma0, from a sweep on other seeds, chosen for each budget.
+    factors = reported_factors(args.budget_factor)
+    budgets = {f: round(args.updates * f * k) for f in factors}
+    out["budgets"] = {str(f): {"budget": b, "chosen": {}} for f, b in budgets.items()}
+    sweep_seeds = list(range(SWEEP_FIRST_SEED, SWEEP_FIRST_SEED + args.sweep_seeds))
+    populations = peer_populations(coords.n, k) if args.populations is None else sorted(set(args.populations))
+    if args.quick and args.populations is None:
+        populations = sorted({populations[0], peer_population(coords.n, k)})  # the smallest, the default
     for name in (m for m in args.methods if m in PEERS):
-        grid = [s for s in args.sweep for _ in sweep_seeds]
-        r = run_method(make_method(name, task, coords, sweep_seeds * len(args.sweep), grid), rollouts, budget)
-        final = at_budget(r["counts"], r["costs"], budget).reshape(len(args.sweep), len(sweep_seeds))
-        med = np.median(final, axis=1)
-        chosen[name] = float(args.sweep[int(np.nanargmin(med))])
-        out["sweep"][name] = {"sigma0": list(args.sweep), "median_final_cost": med.tolist(), "chosen": chosen[name],
-                              "seeds": sweep_seeds, "wall_s": r["wall_s"]}
-        log(f"  sweep {name:12s} sigma0 " + "  ".join(f"{s:g}: {m:.4g}" for s, m in zip(args.sweep, med))
-            + f"  -> {chosen[name]:g} ({r['wall_s']:.0f} s)")
+        sweep = sweep_peer(name, task, coords, rollouts, sweep_seeds, populations, list(args.sweep),
+                           budgets, log, extend=0 if args.quick else 2)
+        out["sweep"][name] = sweep
+        for f in factors:
+            out["budgets"][str(f)]["chosen"][name] = sweep["chosen"][str(f)]
     gamma_power = 1.0 / args.budget_factor if args.decay_over_run else 1.0
     out["pi2_gamma_power"] = gamma_power
+    out["runs"] = {}
     for name in args.methods:
-        method = make_method(name, task, coords, seeds, [chosen.get(name, 1.0)] * len(seeds), gamma_power)
-        keep = sorted({budget, max_budget})
-        r = run_method(method, rollouts, max_budget, keep_at=keep)
-        entry = {"population": method.population, "sigma0": chosen.get(name), "counts": r["counts"].tolist(),
-                 "costs": r["costs"].tolist(), "wall_s": r["wall_s"], "physics_s": r["physics_s"], "first_generation_s": r["first_generation_s"],
-                 "mean_share": 1.0 / (method.population + 1), "success": {}}
-        if isinstance(method, PycmaMethod):
-            entry["stopped"] = method.stopped
-        for b in keep:
-            gen_count = max(c for c in r["kept"] if c <= b)
-            sums = rollouts.summaries(r["kept"][gen_count])
-            entry["success"][str(b)] = sums
-        out["methods"][name] = entry
-        fin = at_budget(r["counts"], r["costs"], budget)
-        log(f"  {name:12s} cost at budget {budget}: median {np.median(fin):.4g}"
-            + (f", at {max_budget}: {np.median(at_budget(r['counts'], r['costs'], max_budget)):.4g}" if max_budget != budget else "")
-            + f" ({r['wall_s']:.0f} s, physics {r['physics_s']:.0f} s)")
+        configs = ([None] if name not in PEERS else
+                   sorted({tuple(out["budgets"][str(f)]["chosen"][name]) for f in factors}))
+        for config in configs:
+            pop, sigma0 = (None, None) if config is None else config
+            # a peer's configuration runs as far as the largest budget that chose it
+            last = max_budget if config is None else max(
+                budgets[f] for f in factors if tuple(out["budgets"][str(f)]["chosen"][name]) == config)
+            method = make_method(name, task, coords, seeds, [sigma0 or 1.0] * len(seeds), gamma_power, pop)
+            keep = sorted(b for b in budgets.values() if b <= last)
+            r = run_method(method, rollouts, last, keep_at=keep)
+            entry = {"population": method.population, "sigma0": sigma0, "counts": r["counts"].tolist(),
+                     "costs": r["costs"].tolist(), "exploration": {g: v.tolist() for g, v in r["exploration"].items()},
+                     "wall_s": r["wall_s"], "physics_s": r["physics_s"], "first_generation_s": r["first_generation_s"],
+                     "mean_share": 1.0 / (method.population + 1), "success": {}, "budget": last}
+            if isinstance(method, PycmaMethod):
+                entry["stopped"] = method.stopped
+            for b in keep:
+                gen_count = max(c for c in r["kept"] if c <= b)
+                entry["success"][str(b)] = rollouts.summaries(r["kept"][gen_count])
+            key = run_key(name, config)
+            out["runs"][key] = entry
+            if config is None or config == tuple(out["budgets"]["1"]["chosen"][name]):
+                out["methods"][name] = entry  # the run at the paper's budget's choice
+            log(f"  {key:28s} " + ", ".join(
+                f"at {b}: median {np.median(at_budget(r['counts'], r['costs'], b)):.4g}" for b in keep)
+                + f" ({r['wall_s']:.0f} s, physics {r['physics_s']:.0f} s)")
+        for f in factors:
+            chosen = out["budgets"][str(f)]["chosen"]
+            chosen.setdefault(name, None)
+            out["budgets"][str(f)].setdefault("runs", {})[name] = run_key(name, chosen[name] and tuple(chosen[name]))
     out["initial_cost"] = float(np.median(np.asarray(out["methods"][args.methods[0]]["costs"])[:, 0]))
     out["rows_simulated"] = rollouts.rows
     out["physics_s"] = rollouts.seconds
@@ -421,14 +530,24 @@ def _q(values) -> str:
     return f"{med:.4g} ({lo:.4g}-{hi:.4g})"
 
 
-def table(results: list[dict], budget_key: str = "budget") -> str:
+def entries(res: dict, factor: int) -> tuple[int, list]:
+    """The budget of ``factor`` x the paper's and [(method, run)] that report it: each peer's run
+    of the configuration its sweep chose for that budget (a report from before the population
+    sweep: "budget" and "max_budget", one run per method)."""
+    if "budgets" in res:
+        chosen = res["budgets"][str(factor)]
+        return chosen["budget"], [(n, res["runs"][key]) for n, key in chosen["runs"].items()]
+    return (res["budget"] if factor == 1 else res["max_budget"]), list(res["methods"].items())
+
+
+def table(results: list[dict], factor: int = 1) -> str:
     """Markdown: cost of the mean after 20/50/100 % of the budget, success, wall time."""
     lines = ["| task | method | λ | σ0 | " + " | ".join(f"cost at {int(f * 100)} %" for f in FRACTIONS)
              + " | success at 100 % | wall s (physics s) |",
              "| --- | --- | ---: | ---: | " + " | ".join("---:" for _ in FRACTIONS) + " | --- | ---: |"]
     for res in results:
-        b = res[budget_key]
-        for name, m in res["methods"].items():
+        b, runs = entries(res, factor)
+        for name, m in runs:
             counts, costs = np.asarray(m["counts"]), np.asarray(m["costs"])
             cells = [_q(at_budget(counts, costs, f * b)) for f in FRACTIONS]
             sums = m["success"][str(b)]
@@ -439,18 +558,75 @@ def table(results: list[dict], budget_key: str = "budget") -> str:
                     continue
                 succ.append(f"{label} {sum(v >= 0.5 for v in vals)}/{len(vals)}" if fmt == "rate"
                             else f"{label} {format(float(np.median(vals)), fmt)}")
-            share = m["wall_s"] * (b / res["max_budget"])
+            share = b / m.get("budget", res["max_budget"])
             lines.append(f"| {short(res['task'])} | {name} | {m['population']} | {'' if m['sigma0'] is None else format(m['sigma0'], 'g')} | "
-                         + " | ".join(cells) + f" | {'; '.join(succ)} | {share:.0f} ({m['physics_s'] * b / res['max_budget']:.0f}) |")
+                         + " | ".join(cells) + f" | {'; '.join(succ)} | {m['wall_s'] * share:.0f} ({m['physics_s'] * share:.0f}) |")
     return "\n".join(lines) + "\n"
 
 
-def sweep_table(results: list[dict], grid) -> str:
-    lines = ["| task | method | " + " | ".join(f"σ0 = {s:g}" for s in grid) + " | chosen |",
-             "| --- | --- | " + " | ".join("---:" for _ in grid) + " | ---: |"]
+ADAPTIVE = "pi2-csa"  # the method the aim table holds against the best tuned peer
+
+
+def _successes(res: dict, run: dict, budget: int):
+    """How many seeds of ``run`` succeed at ``budget`` by the task's rate measure, or None."""
+    rates = [key for key, _, fmt in success_measures(res["task"]) if fmt == "rate"]
+    if not rates:
+        return None
+    return sum(s.get(rates[0], 0) >= 0.5 for s in run["success"][str(budget)])
+
+
+def aim_table(results: list[dict], factor: int = 1, method: str = ADAPTIVE) -> str:
+    """Markdown: ``method`` against the best tuned peer (the lowest median cost of the mean at
+    ``factor`` x the budget on seeds 0-9) and against PI², task by task: met when its median is
+    at or below the best peer's and it succeeds on at least as many seeds."""
+    lines = [f"| task | best peer (λ, σ0) | its median | its successes | {method} median | successes | "
+             f"pi2 median | met |", "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- |"]
+    for res in results:
+        b, runs = entries(res, factor)
+        runs = dict(runs)
+        if method not in runs:
+            continue
+        median = {n: float(np.median(at_budget(np.asarray(m["counts"]), np.asarray(m["costs"]), b)))
+                  for n, m in runs.items()}
+        peers = [n for n in runs if n in PEERS]
+        if not peers:
+            continue
+        best = min(peers, key=median.get)
+        ours, theirs = _successes(res, runs[method], b), _successes(res, runs[best], b)
+        met = median[method] <= median[best] and (ours is None or ours >= theirs)
+        n_seeds = len(runs[method]["success"][str(b)])
+        show = lambda v, n=n_seeds: "" if v is None else f"{v}/{n}"  # noqa: E731
+        pi2 = f"{median['pi2']:.4g}" if "pi2" in median else ""
+        lines.append(f"| {short(res['task'])} | {best} ({runs[best]['population']}, {runs[best]['sigma0']:g}) | "
+                     f"{median[best]:.4g} | {show(theirs)} | {median[method]:.4g} | {show(ours)} | {pi2} | "
+                     f"{'yes' if met else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def sweep_table(results: list[dict], grid, factor: int = 1) -> str:
+    """Markdown: the peers' sweep, the median final cost of the mean at ``factor`` x the budget
+    on the sweep seeds for each population and sigma0; the chosen one in bold."""
+    if not any("budgets" in r for r in results):  # a report from before the population sweep
+        lines = ["| task | method | " + " | ".join(f"σ0 = {s:g}" for s in grid) + " | chosen |",
+                 "| --- | --- | " + " | ".join("---:" for _ in grid) + " | ---: |"]
+        for res in results:
+            for name, s in res["sweep"].items():
+                lines.append(f"| {short(res['task'])} | {name} | " + " | ".join(f"{c:.4g}" for c in s["median_final_cost"])
+                             + f" | {s['chosen']:g} |")
+        return "\n".join(lines) + "\n"
+    grid = sorted({g for r in results for s in r["sweep"].values() for g in s["sigma0"]})
+    lines = ["| task | method | λ | " + " | ".join(f"σ0 = {s:g}" for s in grid) + " |",
+             "| --- | --- | ---: | " + " | ".join("---:" for _ in grid) + " |"]
     for res in results:
         for name, s in res["sweep"].items():
-            lines.append(f"| {short(res['task'])} | {name} | " + " | ".join(f"{c:.4g}" for c in s["median_final_cost"]) + f" | {s['chosen']:g} |")
+            chosen = s["chosen"][str(factor)]
+            for pop in s["populations"]:
+                cells = []
+                for g in grid:
+                    m = s["median_cost"].get(f"{pop} {g:g}")
+                    text = "" if m is None else f"{m[str(factor)]:.4g}"
+                    cells.append(f"**{text}**" if [pop, g] == chosen else text)
+                lines.append(f"| {short(res['task'])} | {name} | {pop} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -460,12 +636,16 @@ def parser():
     p.add_argument("--methods", nargs="+", default=None,
                    help=f"default: all of {' '.join(PI2_METHODS + PEERS)}")
     p.add_argument("--seeds", type=cli.bounded_int(1), default=10)
+    p.add_argument("--first-seed", type=cli.bounded_int(0), default=0,
+                   help="the evaluation seeds are first-seed .. first-seed + seeds - 1 (default 0)")
     p.add_argument("--budget-factor", type=cli.bounded_int(1), default=1,
                    help="run to this many times the paper's budget; the paper's is reported too (default 1)")
     p.add_argument("--updates", type=float, default=DEFAULT_UPDATES,
                    help="the paper's budget in updates of K roll-outs (default 100)")
     p.add_argument("--sweep", nargs="+", type=float, default=list(SWEEP), help="the peers' sigma0 values")
     p.add_argument("--sweep-seeds", type=cli.bounded_int(1), default=2)
+    p.add_argument("--populations", nargs="+", type=cli.bounded_int(2), default=None,
+                   help="the peers' populations swept (default: about K + 1, 2 (K + 1) and the default)")
     p.add_argument("--engine", choices=("mujoco", "mjx"), default="mujoco",
                    help="what runs the roll-outs (default mujoco: MuJoCo's C engine, faster on a CPU)")
     p.add_argument("--decay-over-run", action="store_true",
@@ -507,6 +687,10 @@ def main(argv=None) -> int:
     args.tasks = args.tasks or list(TASK_NAMES)
     if args.updates <= 0 or any(s <= 0 for s in args.sweep):
         p.error("--updates and --sweep values must be > 0")
+    overlap = args.first_seed < SWEEP_FIRST_SEED + args.sweep_seeds and args.first_seed + args.seeds > SWEEP_FIRST_SEED
+    if overlap and any(m in PEERS for m in (args.methods or PEERS)):
+        p.error(f"the evaluation seeds {args.first_seed}-{args.first_seed + args.seeds - 1} overlap the sweep's "
+                f"{SWEEP_FIRST_SEED}-{SWEEP_FIRST_SEED + args.sweep_seeds - 1}")
     cli.setup_cpu(p.prog)  # before JAX starts: evosax creates arrays when imported
     known = PI2_METHODS + PEERS
     args.methods = args.methods or list(known)
@@ -550,21 +734,35 @@ def main(argv=None) -> int:
 
 
 def write_report(report: dict, stem: Path, plot: bool = True) -> str:
-    """``stem``.md (the tables) and ``stem``.png (the learning curves) of a run's report (its
-    JSON, as main writes it); the tables' text."""
+    """``stem``.md (the tables), ``stem``.png (the learning curves) and, for a report with the
+    population sweep, ``stem``-exploration.png (the exploration against roll-outs) of a run's
+    report (its JSON, as main writes it); the tables' text."""
     command, meta, settings, results = (report[k] for k in ("command", "machine", "settings", "results"))
     factor = settings["budget_factor"]
     budget = ("the paper's budget" if settings["updates"] == DEFAULT_UPDATES
               else f"a budget of {settings['updates']:g} updates")
+    swept = all("budgets" in r for r in results)
+    factors = reported_factors(factor) if swept else sorted({1, factor})
     text = [f"{command}: {meta['cpu']}, {meta['cores']} cores; {meta['wall_s']:.0f} s", "",
             f"Cost of the noiseless mean after 20 / 50 / 100 % of {budget} (median, interquartile range, "
-            f"{settings['seeds']} seeds):", "", table(results)]
-    if factor > 1:
-        text += [f"The same at {factor}x the budget:", "", table(results, "max_budget")]
+            f"{settings['seeds']} seeds{_seed_range(settings)}):", "", table(results)]
+    for f in factors[1:]:
+        text += [f"The same at {f}x the budget:", "", table(results, f)]
     if settings.get("decay_over_run"):
         text += [f"PI²'s methods ran with gamma^(1/{factor}) (--decay-over-run).", ""]
-    text += [f"The peers' sigma0 sweep (median final cost at {budget}, seeds "
-             f"100-{99 + settings['sweep_seeds']}):", "", sweep_table(results, settings["sweep"])]
+    if swept and any(ADAPTIVE in r["methods"] for r in results):
+        for f in factors:
+            text += [f"{ADAPTIVE} against the best tuned peer at {f}x the budget (met: a median at or below "
+                     "the peer's with at least its successes):", "", aim_table(results, f)]
+    seeds = f"seeds 100-{99 + settings['sweep_seeds']}"
+    if swept:
+        for f in factors:
+            text += [f"The peers' sweep: median cost of the mean at {f}x {budget} on {seeds}, for each "
+                     f"population λ and σ0; in bold the pair chosen for {f}x:", "",
+                     sweep_table(results, settings["sweep"], f)]
+    else:
+        text += [f"The peers' sigma0 sweep (median final cost at {budget}, {seeds}):", "",
+                 sweep_table(results, settings["sweep"])]
     text += ["Roll-outs of the mean, per generation (not counted): " + "; ".join(
         f"{short(r['task'])} " + ", ".join(f"{n} 1/{m['population'] + 1}" for n, m in r["methods"].items()) for r in results)
         + " of each method's simulated roll-outs."]
@@ -572,10 +770,22 @@ def write_report(report: dict, stem: Path, plot: bool = True) -> str:
     if plot:
         from pi2jax.figures import plots
 
-        curves = [{"task": short(r["task"]), "method": n, "counts": m["counts"], "costs": m["costs"], "budget": r["budget"]}
-                  for r in results for n, m in r["methods"].items()]
+        curves = []
+        for r in results:
+            marks = [entries(r, f)[0] for f in factors]
+            for n, m in entries(r, factors[-1])[1]:  # each method's longest run
+                curves.append({"task": short(r["task"]), "method": n, "counts": m["counts"], "costs": m["costs"],
+                               "budget": marks, "exploration": m.get("exploration")})
         plots.optimizer_curves(curves, f"{stem}.png", title=f"{settings['seeds']} seeds, median and interquartile range")
+        if swept:
+            plots.optimizer_exploration(curves, f"{stem}-exploration.png",
+                                        title=f"exploration over the task's σ², median of {settings['seeds']} seeds")
     return "\n".join(text)
+
+
+def _seed_range(settings: dict) -> str:
+    first = settings.get("first_seed", 0)
+    return f" {first}-{first + settings['seeds'] - 1}" if "first_seed" in settings else ""
 
 
 if __name__ == "__main__":

@@ -65,7 +65,8 @@ def parser() -> argparse.ArgumentParser:
                    help="roll-outs in mjx (default; all CPU cores as JAX devices), in mujoco (MuJoCo's C "
                         "engine, mujoco.rollout), or in a registered or module.path:Class engine")
     p.add_argument("--method", type=cli.registered(METHODS), default=None, metavar="METHOD",
-                   help="the update: pi2 (Table 1, default), pibb (PI^BB), pi2-cma (PI²-CMA), or a "
+                   help="the update: pi2 (Table 1, default), pibb (PI^BB), pi2-cma (PI²-CMA), pi2-csa (PI² with an "
+                        "adapted step size), or a "
                         "registered or module.path:Class method; docs/library.md")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     distributed.add_arguments(p)

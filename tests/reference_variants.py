@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from reference_table1 import reference_pi2
+from reference_table1 import projection_matrix, reference_pi2
 
 
 def _finite_row(q_row, phi):
@@ -160,3 +160,97 @@ def reference_step(method, theta, samples, state_costs, terminal_costs, elite_sa
     ranked = sorted(range(K), key=lambda k: (0, total[k]) if usable[k] else (1, k))
     return {"delta": delta, "probabilities": P, "total": total, "covariance": covariance_new,
             "best": ranked[:n_elite], "usable": usable, "n_excluded": sum(not u for u in usable)}
+
+
+def reference_time_average(P, eps, basis, activations):
+    """Table 1's update for fixed probabilities: dtheta_{t_i} = sum_k P_{i,k} M_{t_i} eps_{i,k},
+    then [dtheta]_j = sum_i (N - i) w_{j,t_i} [dtheta_{t_i}]_j / sum_i (N - i) w_{j,t_i}.
+    P (K, N); eps (K, N, D, B); basis, activations (N, B). Returns (D, B)."""
+    K, N = P.shape
+    D, B = eps.shape[2:]
+    M = [projection_matrix(basis[i], 1.0) for i in range(N)]
+    out = np.zeros((D, B))
+    for d in range(D):
+        for b in range(B):
+            num = den = 0.0
+            for i in range(N):
+                step = 0.0
+                for k in range(K):
+                    step += P[k, i] * (M[i] @ eps[k, i, d])[b]
+                num += (N - i) * activations[i, b] * step
+                den += (N - i) * activations[i, b]
+            out[d, b] = num / den
+    return out
+
+
+def reference_csa(P, delta, eps, basis, activations, log_step, path, shape, sigma2, per_step, moved,
+                  path_rate, damping, shape_rate, min_ratio, max_ratio):
+    """PI²-CSA's adaptation of one group (pi2jax/methods/pi2_csa.py), the obvious way: the update
+    as a linear map of the noise is found by feeding :func:`reference_time_average` one unit
+    noise at a time (roll-out k, basis function b, and step i for per-step noise), C_d as the sum
+    of those columns' outer products weighted by the shape S_d, then the path, the step and the
+    shape of every DOF d:
+
+        z_d = (C_d + e I)^{-1/2} delta_d / sigma_d,  sigma_d = sqrt(sigma2) exp(s_d),
+        e = 1e-4 tr(C_d) / B,  r = sum_j lambda_j / (lambda_j + e) over C_d's eigenvalues
+        p_d = (1 - c) p_d + sqrt(c (2 - c)) z_d,   c = path_rate / (B + path_rate)
+        s_d = clip(s_d + c / damping (|p_d| / chi_r - 1), log(min_ratio) / 2, log(max_ratio) / 2)
+        chi_r = sqrt(r) (1 - 1 / (4 r) + 1 / (21 r^2))
+        S_d = (1 - c_mu) S_d + c_mu sum_i W_i sum_k P~_{i,k} (eps_{i,k,d} / sigma_d)^2
+
+    with P~ the probabilities renormalised at each step (a step without any left out, W_i
+    (N - i) / sum (N - i) over the steps kept), S then clipped so that exp(2 s_d) S_{d,b} stays
+    within [min_ratio, max_ratio]; nothing changes when no roll-out was usable (``moved``
+    False). P (K, N) (zero for the rows the path does not see); delta (D, B) the update those rows
+    make; eps (K, N, D, B); basis, activations (N, B); log_step (D,); path, shape (D, B).
+    Returns (log_step, path, shape)."""
+    P = np.asarray(P, np.float64)
+    eps = np.asarray(eps, np.float64)
+    basis, activations = np.asarray(basis, np.float64), np.asarray(activations, np.float64)
+    K, N = P.shape
+    D, B = np.shape(delta)
+    if not moved:
+        return np.array(log_step, np.float64), np.array(path, np.float64), np.array(shape, np.float64)
+    columns = []  # (L, weights of the noise of DOF d's basis functions)
+    for k in range(K):
+        for i in range(N) if per_step else [None]:
+            L = np.zeros((B, B))  # the update's response to a unit noise in each basis function b
+            for b in range(B):
+                unit = np.zeros((K, N, 1, B))
+                if i is None:
+                    unit[k, :, 0, b] = 1.0  # noise constant over the roll-out
+                else:
+                    unit[k, i, 0, b] = 1.0  # noise at step i only
+                L[:, b] = reference_time_average(P, unit, basis, activations)[0]
+            columns.append(L)
+    c = path_rate / (B + path_rate)
+    new_step, new_path, new_shape = np.zeros(D), np.zeros((D, B)), np.zeros((D, B))
+    total = [sum(P[k, i] for k in range(K)) for i in range(N)]
+    kept = [i for i in range(N) if total[i] > 1e-12]
+    weight_sum = sum(N - i for i in kept)
+    for d in range(D):
+        C = np.zeros((B, B))
+        for L in columns:
+            C += L @ np.diag(shape[d]) @ L.T
+        lam, v = np.linalg.eigh(C)
+        ridge = 1e-4 * sum(C[j, j] for j in range(B)) / B
+        r = max(sum(x / (x + ridge) for x in lam), 1.0)
+        inv_root = np.zeros((B, B))
+        for j in range(B):
+            inv_root += np.outer(v[:, j], v[:, j]) / math.sqrt(lam[j] + ridge)
+        chi = math.sqrt(r) * (1 - 1 / (4 * r) + 1 / (21 * r * r))
+        sigma = math.sqrt(sigma2) * math.exp(log_step[d])
+        z = inv_root @ np.asarray(delta[d], np.float64) / sigma
+        new_path[d] = (1 - c) * np.asarray(path[d], np.float64) + math.sqrt(c * (2 - c)) * z
+        length = math.sqrt(sum(x * x for x in new_path[d]))
+        s = log_step[d] + c / damping * (length / chi - 1)
+        new_step[d] = min(max(s, 0.5 * math.log(min_ratio)), 0.5 * math.log(max_ratio))
+        for b in range(B):
+            estimate = 0.0
+            for i in kept:
+                for k in range(K):
+                    estimate += (N - i) / weight_sum * P[k, i] / total[i] * (eps[k, i, d, b] / sigma) ** 2
+            value = (1 - shape_rate) * shape[d][b] + shape_rate * estimate if kept else shape[d][b]
+            room = math.exp(-2 * new_step[d])
+            new_shape[d, b] = min(max(value, min_ratio * room), max_ratio * room)
+    return new_step, new_path, new_shape

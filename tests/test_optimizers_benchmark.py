@@ -96,7 +96,14 @@ def test_the_quick_run_spends_the_same_budget_from_the_same_start(tmp_path):
         assert len(m["success"][str(budget)]) == 3
     np.testing.assert_allclose(start[0], start[1], rtol=1e-5)  # both start from theta0
     assert np.median(np.asarray(res["methods"]["pi2"]["costs"])[:, -1]) < res["initial_cost"]
-    assert res["sweep"]["pycma"]["chosen"] == 1.0
+    # the sweep: the smallest and the default population at sigma0 = 1, on seed 100, for the budget
+    sweep = res["sweep"]["pycma"]
+    assert sweep["seeds"] == [100] and sweep["sigma0"] == [1.0] and len(sweep["populations"]) == 2
+    assert sweep["populations"] == [7, 13] and sweep["chosen"]["1"][1] == 1.0  # K + 1 and the default
+    assert res["methods"]["pycma"]["population"] == sweep["chosen"]["1"][0]
+    pi2 = np.asarray(res["methods"]["pi2"]["exploration"]["traj"])
+    np.testing.assert_allclose(pi2, 0.97 ** np.arange(len(pi2)), rtol=1e-5)  # PI²: gamma^n
+    assert (tmp_path / "optimizers-quick-exploration.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "optimizers-quick.png").read_bytes()[:4] == b"\x89PNG"
     assert "| planar_dwell | pi2 |" in (tmp_path / "optimizers-quick.md").read_text()
 
@@ -112,3 +119,36 @@ def test_the_curves_figure_has_a_panel_per_task_and_refuses_bad_shapes(tmp_path)
     assert sum(ax.get_visible() for ax in fig.axes) == 2
     with pytest.raises(ValueError, match="costs must be"):
         plots.optimizer_curves([{**curves[0], "costs": np.ones((3, 5))}], tmp_path / "d.png")
+
+
+def test_the_exploration_figure_has_a_panel_per_task_and_refuses_bad_shapes(tmp_path):
+    from pi2jax.figures import plots
+
+    counts = np.arange(0, 44, 4)
+    curves = [{"task": t, "method": m, "counts": counts, "budget": [20, 40],
+               "exploration": {"traj": 0.9 ** np.arange(10), "gain": 0.8 ** np.arange(10)}}
+              for t in ("a", "b", "c", "d") for m in ("pi2", "pi2-csa")]
+    fig = plots.optimizer_exploration(curves, tmp_path / "e.png")
+    assert (tmp_path / "e.png").read_bytes()[:4] == b"\x89PNG"
+    assert sum(ax.get_visible() for ax in fig.axes) == 4
+    assert len(fig.axes[0].get_lines()) == 2 * 2 + 2 * 2  # two groups per method, two budget marks each
+    with pytest.raises(ValueError, match="exploration\\['traj'\\] must be"):
+        plots.optimizer_exploration([{**curves[0], "exploration": {"traj": np.ones(5)}}], tmp_path / "f.png")
+
+
+def test_the_aim_table_holds_the_adaptive_method_against_the_best_tuned_peer():
+    def run(costs, successes, population=4, sigma0=None):
+        return {"counts": [0, 40], "costs": [[100.0, c] for c in costs], "population": population, "sigma0": sigma0,
+                "success": {"40": [{"success": float(i < successes)} for i in range(len(costs))]}}
+
+    runs = {"pi2": run([5, 6, 7], 3), "pi2-csa": run([4, 5, 6], 3), "pycma a": run([3, 4, 9], 2, 5, 1.0),
+            "evosax-snes b": run([6, 7, 8], 3, 5, 3.0)}
+    res = {"task": "phantom_switch", "max_budget": 40, "runs": runs, "budgets": {"1": {"budget": 40, "runs": {
+        "pi2": "pi2", "pi2-csa": "pi2-csa", "pycma": "pycma a", "evosax-snes": "evosax-snes b"}}}}
+    row = optimizers.aim_table([res]).splitlines()[-1]
+    # pycma's median (4) is the best peer's; pi2-csa's 5 is above it: not met, though it succeeds more
+    assert row == "| phantom_switch | pycma (5, 1) | 4 | 2/3 | 5 | 3/3 | 6 | no |"
+    runs["pi2-csa"] = run([3, 4, 5], 3)
+    assert optimizers.aim_table([res]).splitlines()[-1].endswith("| 4 | 3/3 | 6 | yes |")
+    runs["pi2-csa"] = run([3, 4, 5], 1)  # as cheap, fewer successes: not met
+    assert optimizers.aim_table([res]).splitlines()[-1].endswith("| no |")

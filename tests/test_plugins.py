@@ -58,7 +58,7 @@ class Climber(Method):
         delta = {g: jnp.where(jnp.any(valid), e[best], 0.0) for g, e in eps.items()}
         return UpdateInfo(delta, P, S, jnp.sum(~valid).astype(jnp.int32))
 
-    def adapt(self, state, info, eps, valid, update, params):
+    def adapt(self, state, info, eps, valid, n_new, basis, update, params):
         shrink = params.method.shrink
         return ClimbState(state.step * (shrink[next(iter(shrink))] if isinstance(shrink, dict) else shrink))
 
@@ -160,7 +160,7 @@ def test_a_new_method_trains_and_resumes_through_the_cli(climber, tmp_path, caps
 
 
 def test_a_method_name_is_checked_in_one_line(climber):
-    for bad, message in (("no-such-method", "unknown method 'no-such-method'; choose one of pi2, pibb, pi2-cma, "
+    for bad, message in (("no-such-method", "unknown method 'no-such-method'; choose one of pi2, pibb, pi2-cma, pi2-csa, "
                                             "test-climber, or module.path:Class"),
                          ("tests.test_plugins:Nothing", "cannot import the method 'tests.test_plugins:Nothing'"),
                          ("tests.test_plugins:ClimbState", "is not a pi2jax.methods.base.Method subclass")):

@@ -881,38 +881,71 @@ def throughput(rows: Sequence[Mapping], path: str | os.PathLike, *,
     return fig
 
 
-def optimizer_curves(curves: Sequence[Mapping], path: str | os.PathLike, *, title: str | None = None) -> Figure:
-    """Learning curves of several optimizers on several tasks (benchmarks/optimizers.py): one panel
-    per task, cost of the noiseless mean (log) against the roll-outs spent, median and interquartile
-    band over seeds per method; a dotted line at the paper's budget.
-
-    curves: dicts with "task", "method", "counts" (G + 1,) roll-outs spent, "costs" (S, G + 1) and
-    optionally "budget". Returns the saved and closed figure.
-    """
-    tasks, methods = _tasks_and_methods(curves, ("task", "method", "counts", "costs"), "optimizer_curves",
-                                        "curve")
+def _optimizer_panels(curves, path, title, required, name, ylabel, draw) -> Figure:
+    """One log-scale panel per task of benchmarks/optimizers.py's curves, one colour per method,
+    dotted lines at each curve's "budget" marks; ``draw(ax, curve, xs, color)`` draws a curve."""
+    tasks, methods = _tasks_and_methods(curves, required, name, "curve")
     colors = {m: f"C{i % 10}" for i, m in enumerate(methods)}
     n_rows, n_cols = _grid(len(tasks), 3)
     with _figure(path, _panel_width(n_cols), ROW_HEIGHT_IN * n_rows + 0.6) as fig:
         axes = fig.subplots(n_rows, n_cols, squeeze=False)
         for ax, task in zip(axes.flat, tasks):
             for c in (c for c in curves if c["task"] == task):
-                xs = _array("counts", c["counts"], 1)
-                cost = _array("costs", c["costs"], 2)
-                if cost.shape[1] != xs.shape[0]:
-                    raise ValueError(f"optimizer_curves: costs must be (S, {xs.shape[0]}), got {cost.shape}")
-                cost = np.where(np.isfinite(cost), cost, np.nan)
-                with np.errstate(all="ignore"), warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    q25, q50, q75 = np.nanpercentile(cost, [25, 50, 75], axis=0)
-                ax.fill_between(xs, _positive(q25), _positive(q75), color=colors[c["method"]], alpha=0.2, linewidth=0)
-                ax.plot(xs, _positive(q50), color=colors[c["method"]], linewidth=1.5, label=c["method"])
-                if c.get("budget"):
-                    ax.axvline(c["budget"], color="0.5", linestyle=":", linewidth=0.8)
+                draw(ax, c, _array("counts", c["counts"], 1), colors[c["method"]])
+                for mark in np.atleast_1d(c.get("budget") or []):
+                    ax.axvline(mark, color="0.5", linestyle=":", linewidth=0.8)
             ax.set_yscale("log")
             ax.set_title(task)
             ax.set_xlabel("roll-outs spent")
-            ax.set_ylabel("cost of the mean")
+            ax.set_ylabel(ylabel)
             ax.grid(True, which="major", alpha=0.3)
         _finish_panels(fig, axes, len(tasks), title)
     return fig
+
+
+def optimizer_curves(curves: Sequence[Mapping], path: str | os.PathLike, *, title: str | None = None) -> Figure:
+    """Learning curves of several optimizers on several tasks (benchmarks/optimizers.py): one panel
+    per task, cost of the noiseless mean (log) against the roll-outs spent, median and interquartile
+    band over seeds per method; dotted lines at the budgets.
+
+    curves: dicts with "task", "method", "counts" (G + 1,) roll-outs spent, "costs" (S, G + 1) and
+    optionally "budget" (one count or several: dotted lines). Returns the saved and closed figure.
+    """
+    def draw(ax, c, xs, color):
+        cost = _array("costs", c["costs"], 2)
+        if cost.shape[1] != xs.shape[0]:
+            raise ValueError(f"optimizer_curves: costs must be (S, {xs.shape[0]}), got {cost.shape}")
+        cost = np.where(np.isfinite(cost), cost, np.nan)
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            q25, q50, q75 = np.nanpercentile(cost, [25, 50, 75], axis=0)
+        ax.fill_between(xs, _positive(q25), _positive(q75), color=color, alpha=0.2, linewidth=0)
+        ax.plot(xs, _positive(q50), color=color, linewidth=1.5, label=c["method"])
+
+    return _optimizer_panels(curves, path, title, ("task", "method", "counts", "costs"), "optimizer_curves",
+                             "cost of the mean", draw)
+
+
+def optimizer_exploration(curves: Sequence[Mapping], path: str | os.PathLike, *,
+                          title: str | None = None) -> Figure:
+    """The exploration of several optimizers on several tasks (benchmarks/optimizers.py): one panel
+    per task, the variance each method explores with (log), over the task's sigma^2 of the group,
+    against the roll-outs spent; one colour per method, a solid line for the trajectory group and
+    a dashed one for the gains; dotted lines at the budgets.
+
+    curves: dicts with "task", "method", "counts" (G + 1,), "exploration" {group: (G,)} (the
+    median over seeds before each generation) and optionally "budget". Returns the saved and
+    closed figure."""
+    styles = {"traj": "-", "gain": "--"}
+
+    def draw(ax, c, xs, color):
+        for group, values in (c["exploration"] or {}).items():
+            v = _array("exploration", values, 1)
+            if v.shape[0] != xs.shape[0] - 1:
+                raise ValueError(f"optimizer_exploration: exploration[{group!r}] must be "
+                                 f"({xs.shape[0] - 1},), got {v.shape}")
+            ax.plot(xs[:-1], _positive(v), color=color, linewidth=1.2, linestyle=styles.get(group, ":"),
+                    label=f"{c['method']} {group}")
+
+    return _optimizer_panels(curves, path, title, ("task", "method", "counts", "exploration"),
+                             "optimizer_exploration", "exploration / task's σ²", draw)

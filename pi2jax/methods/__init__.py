@@ -16,6 +16,7 @@ METHODS = Registry("method", {
     "pi2": "pi2jax.methods.pi2:PI2",             # Table 1
     "pibb": "pi2jax.methods.pibb:PIBB",          # PI^BB
     "pi2-cma": "pi2jax.methods.pi2_cma:PI2CMA",  # PI²-CMA
+    "pi2-csa": "pi2jax.methods.pi2_csa:PI2CSA",  # PI² with a cumulative step-size path
 })
 register = METHODS.register
 

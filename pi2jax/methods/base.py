@@ -143,10 +143,11 @@ class Method:
         probabilities and cost_to_go (M, N). When no roll-out is valid the driver discards delta."""
         raise NotImplementedError
 
-    def adapt(self, state, info: UpdateInfo, eps: dict, valid: jax.Array, update: jax.Array,
-              params: Params):
-        """The method's state after update n weighed its M roll-outs (``weigh``'s info, eps and
-        valid (M,)); default: unchanged."""
+    def adapt(self, state, info: UpdateInfo, eps: dict, valid: jax.Array, n_new: int,
+              basis: Basis, update: jax.Array, params: Params):
+        """The method's state after update n weighed its M roll-outs (``weigh``'s info, eps,
+        valid (M,) and basis; the first n_new = K rows are the new roll-outs, the others the
+        elites); default: unchanged."""
         return state
 
 
@@ -172,7 +173,7 @@ def update_with_elites(method: Method, theta: dict, samples: dict, state_costs: 
     q_used, phi_used = jnp.where(valid[:, None], q, 0.0), jnp.where(valid, phi, 0.0)
     info = method.weigh(theta, eps, q_used, phi_used, valid, basis, params)
     info = info._replace(delta=jax.tree.map(lambda d: jnp.where(jnp.any(valid), d, 0.0), info.delta))
-    new_state = method.adapt(state, info, eps, valid, update, params)
+    new_state = method.adapt(state, info, eps, valid, state_costs.shape[0], basis, update, params)
     total = jnp.where(valid, info.cost_to_go[:, 0], jnp.inf)
     _, best = jax.lax.top_k(-total, n_elite)
     kept = Elites(jax.tree.map(lambda x: x[best], all_samples), q[best], phi[best], valid[best])

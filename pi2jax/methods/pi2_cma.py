@@ -58,7 +58,7 @@ class PI2CMA(PI2):
         """The mean of the covariance's diagonal, over DOFs and basis functions, per group."""
         return {g: jnp.mean(jnp.diagonal(c, axis1=-2, axis2=-1)) for g, c in state.covariance.items()}
 
-    def adapt(self, state, info, eps, valid, update, params):
+    def adapt(self, state, info, eps, valid, n_new, basis, update, params):
         rho = params.method.variance_floor
         decay = params.gamma ** (update + 1).astype(params.gamma.dtype)  # the next update's gamma^n
         covariance = {}
