@@ -205,7 +205,7 @@ def peer_population(n: int, k: int) -> int:
 class PI2Method:
     """pi2jax.learner.optimizer.make on the task's numbers, vmapped over L learners (seeds)."""
 
-    def __init__(self, task, seeds, method: str = "pi2", gamma_power: float = 1.0):
+    def __init__(self, task, seeds, method: str = "pi2", gamma_power: float = 1.0, reference_sigma2=None):
         import jax
         import jax.numpy as jnp
 
@@ -229,6 +229,8 @@ class PI2Method:
         self._ask = jax.jit(lambda keys, st, p: (split(keys)[:, 0], *jax.vmap(opt.ask, (0, 0, None))(split(keys)[:, 1], st, p)))
         self._tell = jax.jit(jax.vmap(lambda s, q, st, p, phi: opt.tell(None, s, q, st, p, phi)[0], (0, 0, 0, None, 0)))
         self._exploration = jax.jit(jax.vmap(opt.exploration, (0, None)))
+        # exploration() reports over these (the unscaled task's, under --exploration-scale)
+        self.reference_sigma2 = {g: float(v) for g, v in (reference_sigma2 or self.params.sigma2).items()}
         self._samples = None
 
     def mean(self) -> dict:
@@ -244,8 +246,7 @@ class PI2Method:
     def exploration(self) -> dict:
         """{group: (L,)} the variance the next ask explores with, over the task's sigma2_group."""
         v = self._exploration(self.state, self.params)
-        return {g: np.asarray(v[g]) / float(self.params.sigma2[g]) for g in v
-                if float(self.params.sigma2[g]) > 0}
+        return {g: np.asarray(v[g]) / self.reference_sigma2[g] for g in v if self.reference_sigma2[g] > 0}
 
 
 def _fitness(q: np.ndarray, phi: np.ndarray) -> np.ndarray:
@@ -335,13 +336,14 @@ class EvosaxMethod:
         return self.coords.group_variances(var)
 
 
-def make_method(name: str, task, coords, seeds, sigma0s=None, gamma_power: float = 1.0, population=None):
+def make_method(name: str, task, coords, seeds, sigma0s=None, gamma_power: float = 1.0, population=None,
+                reference_sigma2=None):
     if name in PEERS:
         population = population or peer_population(coords.n, task.spec.n_rollouts)
         if name == "pycma":
             return PycmaMethod(coords, population, seeds, sigma0s)
         return EvosaxMethod({"evosax-cma": "CMA_ES", "evosax-snes": "SNES"}[name], coords, population, seeds, sigma0s)
-    return PI2Method(task, seeds, name, gamma_power)
+    return PI2Method(task, seeds, name, gamma_power, reference_sigma2)
 
 
 def run_method(method, rollouts: Rollouts, budget: int, keep_at=()) -> dict:
@@ -483,6 +485,12 @@ def bench_task(task_name: str, args, log) -> dict:
             out["budgets"][str(f)]["chosen"][name] = sweep["chosen"][str(f)]
     gamma_power = 1.0 / args.budget_factor if args.decay_over_run else 1.0
     out["pi2_gamma_power"] = gamma_power
+    # --exploration-scale X: every method starts with its initial exploration off by X (variance),
+    # PI²'s methods with the task's sigma2 x X, the peers with their tuned sigma0 x sqrt(X)
+    scale = args.exploration_scale
+    out["exploration_scale"] = scale
+    pi2_task = task if scale == 1 else task.with_hyper(
+        sigma2={g: np.float32(float(v) * scale) for g, v in task.hyper.sigma2.items()})
     out["runs"] = {}
     for name in args.methods:
         configs = ([None] if name not in PEERS else
@@ -492,7 +500,9 @@ def bench_task(task_name: str, args, log) -> dict:
             # a peer's configuration runs as far as the largest budget that chose it
             last = max_budget if config is None else max(
                 budgets[f] for f in factors if tuple(out["budgets"][str(f)]["chosen"][name]) == config)
-            method = make_method(name, task, coords, seeds, [sigma0 or 1.0] * len(seeds), gamma_power, pop)
+            started = (sigma0 or 1.0) * math.sqrt(scale)
+            method = make_method(name, task if name in PEERS else pi2_task, coords, seeds, [started] * len(seeds),
+                                 gamma_power, pop, reference_sigma2=task.hyper.sigma2)
             keep = sorted(b for b in budgets.values() if b <= last)
             r = run_method(method, rollouts, last, keep_at=keep)
             entry = {"population": method.population, "sigma0": sigma0, "counts": r["counts"].tolist(),
@@ -651,6 +661,9 @@ def parser():
     p.add_argument("--decay-over-run", action="store_true",
                    help="PI²'s methods decay their exploration with gamma^(1/F) for --budget-factor F, so "
                         "that the run ends at the exploration the task's gamma reaches after the paper's budget")
+    p.add_argument("--exploration-scale", type=float, default=1.0, metavar="X",
+                   help="start every method's exploration off by X in variance: PI²'s methods with the task's "
+                        "sigma2 x X, the peers with their tuned sigma0 x sqrt(X) (default 1)")
     p.add_argument("--chunk", type=cli.bounded_int(2), default=None, help="rows per compiled call (default 2 (K + 1))")
     p.add_argument("--quick", action="store_true", help="CI: the example task, 3 seeds, 20 updates, sweep of 2 values on 1 seed")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
@@ -685,8 +698,8 @@ def main(argv=None) -> int:
         args.tasks = args.tasks or ["examples.planar_dwell:make_task"]
         args.seeds, args.updates, args.sweep, args.sweep_seeds = min(args.seeds, 3), min(args.updates, 20), args.sweep[:2], 1
     args.tasks = args.tasks or list(TASK_NAMES)
-    if args.updates <= 0 or any(s <= 0 for s in args.sweep):
-        p.error("--updates and --sweep values must be > 0")
+    if args.updates <= 0 or any(s <= 0 for s in args.sweep) or not 0 < args.exploration_scale < math.inf:
+        p.error("--updates, --sweep and --exploration-scale values must be > 0 and finite")
     overlap = args.first_seed < SWEEP_FIRST_SEED + args.sweep_seeds and args.first_seed + args.seeds > SWEEP_FIRST_SEED
     if overlap and any(m in PEERS for m in (args.methods or PEERS)):
         p.error(f"the evaluation seeds {args.first_seed}-{args.first_seed + args.seeds - 1} overlap the sweep's "
@@ -750,6 +763,11 @@ def write_report(report: dict, stem: Path, plot: bool = True) -> str:
         text += [f"The same at {f}x the budget:", "", table(results, f)]
     if settings.get("decay_over_run"):
         text += [f"PI²'s methods ran with gamma^(1/{factor}) (--decay-over-run).", ""]
+    scale = settings.get("exploration_scale", 1.0)
+    if scale != 1.0:
+        text += [f"Every method started with its exploration off by {scale:g} in variance (--exploration-scale): "
+                 f"PI²'s methods with the task's σ² x {scale:g}, the peers with their tuned σ0 x {math.sqrt(scale):.3g} "
+                 "(the σ0 column gives the tuned value).", ""]
     if swept and any(ADAPTIVE in r["methods"] for r in results):
         for f in factors:
             text += [f"{ADAPTIVE} against the best tuned peer at {f}x the budget (met: a median at or below "

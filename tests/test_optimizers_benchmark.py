@@ -152,3 +152,20 @@ def test_the_aim_table_holds_the_adaptive_method_against_the_best_tuned_peer():
     assert optimizers.aim_table([res]).splitlines()[-1].endswith("| 4 | 3/3 | 6 | yes |")
     runs["pi2-csa"] = run([3, 4, 5], 1)  # as cheap, fewer successes: not met
     assert optimizers.aim_table([res]).splitlines()[-1].endswith("| no |")
+
+
+def test_an_exploration_scale_starts_every_method_off_by_it(tmp_path):
+    """--exploration-scale 0.1: PI² starts with the task's sigma2 / 10 (its exploration at update
+    0), pycma with its tuned sigma0 / sqrt(10); a bad value is one line and exit 2."""
+    assert optimizers.main(["--quick", "--methods", "pi2", "pycma", "--sweep", "1", "--populations", "7",
+                            "--exploration-scale", "0.1", "--out", str(tmp_path), "--no-plot"]) == 0
+    (res,) = json.loads((tmp_path / "optimizers-quick.json").read_text())["results"]
+    assert res["exploration_scale"] == 0.1
+    np.testing.assert_allclose(res["runs"]["pi2"]["exploration"]["traj"][0], 0.1, rtol=1e-5)
+    pycma = res["runs"]["pycma lambda=7 sigma0=1"]["exploration"]["traj"][0]
+    np.testing.assert_allclose(pycma, 0.1, rtol=1e-3)  # pycma spreads its initial stds by ~1e-5
+    assert "off by 0.1 in variance" in (tmp_path / "optimizers-quick.md").read_text()
+    for bad in ("0", "-1", "inf"):
+        with pytest.raises(SystemExit) as exit_:
+            optimizers.main(["--quick", "--exploration-scale", bad])
+        assert exit_.value.code == 2
