@@ -68,14 +68,20 @@ def _per_group(value, g):
     return value[g] if isinstance(value, dict) else value
 
 
+def time_weights(activations: jax.Array) -> jax.Array:
+    """W_{i,j} = (N - i) w_{j,t_i} / sum_i (N - i) w_{j,t_i}, Table 1's time average as weights.
+    activations: (N, B). Returns (N, B)."""
+    n = activations.shape[0]
+    weights = (n - jnp.arange(n))[:, None] * activations
+    return weights / jnp.sum(weights, axis=0)[None, :]
+
+
 def update_matrices(P: jax.Array, basis: jax.Array, activations: jax.Array) -> jax.Array:
     """The (B, B) matrices A_{k,i} of dtheta_d = sum_{k,i} A_{k,i} eps_{k,i,d} (Table 1's update
     as a linear map of the noise), summed over the steps i: L_k = sum_i A_{k,i}.
 
     P: (M, N); basis: (N, B) g_t; activations: (N, B) w_{j,t}. Returns (M, B, B)."""
-    n = P.shape[1]
-    weights = (n - jnp.arange(n))[:, None] * activations
-    W = weights / jnp.sum(weights, axis=0)[None, :]  # (N, B): W_{i,j}
+    W = time_weights(activations)
     gg = jnp.sum(basis * basis, axis=-1)
     unit = jnp.where(gg[:, None] > 0, basis / jnp.where(gg > 0, gg, 1.0)[:, None], 0.0)
     return jnp.einsum("kn,nj,nb->kjb", P, W * basis, unit)
@@ -90,9 +96,7 @@ def null_covariance(P: jax.Array, basis: jax.Array, activations: jax.Array, per_
     if not per_step:
         L = update_matrices(P, basis, activations)
         return jnp.einsum("kjb,db,klb->djl", L, shape, L)
-    n = P.shape[1]
-    weights = (n - jnp.arange(n))[:, None] * activations
-    Wg = weights / jnp.sum(weights, axis=0)[None, :] * basis  # (N, B)
+    Wg = time_weights(activations) * basis  # (N, B)
     gg = jnp.sum(basis * basis, axis=-1)
     inv = jnp.where(gg > 0, 1.0 / jnp.where(gg > 0, gg * gg, 1.0), 0.0)
     along = jnp.einsum("nb,db->dn", basis * basis, shape) * inv[None, :]  # g^T S g / |g|^4
@@ -197,12 +201,12 @@ class PI2CSA(PI2):
     def adapt(self, state, info, eps, valid, n_new, basis, update, params):
         own = params.method
         log_step, path, shape = {}, {}, {}
+        # the part of the update the new roll-outs make (the elites' noise was not drawn now)
+        P = jnp.where((jnp.arange(info.probabilities.shape[0]) < n_new)[:, None], info.probabilities, 0.0)
         for g, s in state.log_step.items():
             b = state.path[g].shape[-1]
             a = jnp.asarray(_per_group(own.path_rate, g), s.dtype)
             c = a / (b + a)
-            # the part of the update the new roll-outs make (the elites' noise was not drawn now)
-            P = jnp.where((jnp.arange(info.probabilities.shape[0]) < n_new)[:, None], info.probabilities, 0.0)
             coef = table1.noise_coefficients(basis.g[g], eps[g])
             delta = table1.time_averaged_update(P, coef, basis.g[g], basis.w[g])
             C = null_covariance(P, basis.g[g], basis.w[g], eps[g].ndim == 4, state.shape[g])
