@@ -44,6 +44,17 @@ def registered(registry):
     return parse
 
 
+def randomization(text):
+    """An argparse type: a randomisation's text (:mod:`pi2jax.base.error_spec`), returned in its
+    canonical form."""
+    from pi2jax.base import error_spec
+
+    try:
+        return error_spec.canonical(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err).removeprefix("randomize: ")) from None
+
+
 def error(prog: str, message: str) -> int:
     """Print ``prog: error: message`` on stderr, on one line (a message's first); returns 2."""
     lines = str(message).strip().splitlines()

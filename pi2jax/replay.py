@@ -58,7 +58,7 @@ def _noise_std(value, n_dofs: int, name: str) -> np.ndarray:
 
 
 def simulate_in_c(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_noise=0.0,
-             rng=None) -> dict:
+                  rng=None, errors=None) -> dict:
     """The PD law of Eq. 20 around mj_step from the task's start state. Arrays (N, D) float64.
     Returns the record {q, qdot, qpos, qvel, sites, torque} with the conventions of pi2jax.physics.rollout.Record,
     plus "frames": (F, H, W, 3) uint8 images at 25 frames/s when a ``mujoco.Renderer`` is given.
@@ -66,11 +66,16 @@ def simulate_in_c(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_n
     q_noise, qdot_noise: standard deviations [rad, rad/s], scalars or (D,), of white Gaussian sensor
     noise added at each control step to the q and qdot that the PD law reads (drawn from ``rng``, a
     ``numpy.random.Generator``, q first then qdot; None: a fresh unseeded one). The record keeps the
-    true state; its torque is the one applied. The "bias" feed-forward reads the true state. With
-    both at 0 (the default) nothing is drawn and the result is that of the noiseless law."""
+    true state; its torque is the one commanded. The "bias" feed-forward reads the true state. With
+    both at 0 (the default) nothing is drawn and the result is that of the noiseless law.
+    errors: one roll-out's model and actuator errors (a :class:`pi2jax.physics.model_errors.ModelErrors`
+    of numbers), the same as a randomised roll-out's in MJX: the model's factors
+    (:func:`pi2jax.physics.model_errors.apply_to_mjmodel`), the feed-forward times ``gravity``, and
+    each command applied ``delay`` control steps late (the first command until then); None: none."""
     import mujoco
 
     from pi2jax.maths.control import pd_torque
+    from pi2jax.physics.model_errors import apply_to_mjmodel
     from pi2jax.physics.model_source import open_model
 
     spec, info = task.spec, task.info
@@ -78,7 +83,11 @@ def simulate_in_c(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_n
     m = open_model(info.model_file)
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = np.asarray(task.data.qpos, float), np.asarray(task.data.qvel, float)
-    mujoco.mj_forward(m, d)
+    mujoco.mj_forward(m, d)  # the nominal model's forward pass: the first feed-forward, as in MJX
+    gravity, delay = 1.0, 0
+    if errors is not None:
+        m = apply_to_mjmodel(m, errors, w)
+        gravity, delay = float(np.asarray(errors.gravity)), int(np.asarray(errors.delay))
     qi, di, ai, si = list(w.qpos_idx), list(w.dof_idx), list(w.act_idx), list(w.site_ids)
     lim = np.asarray(task.hyper.tau_limit, float)
     n = q_d.shape[0]
@@ -94,12 +103,12 @@ def simulate_in_c(task, q_d, qd_d, kp, kd, renderer=None, *, q_noise=0.0, qdot_n
             renderer.update_scene(d)
             frames.append(renderer.render().copy())
         q, qdot = d.qpos[qi], d.qvel[di]
-        ff = (d.qfrc_bias - d.qfrc_gravcomp)[di] if w.feedforward == "bias" else 0.0
+        ff = gravity * (d.qfrc_bias - d.qfrc_gravcomp)[di] if w.feedforward == "bias" else 0.0
         q_read = q + sq * rng.standard_normal(len(qi)) if noisy_q else q
         qdot_read = qdot + sqd * rng.standard_normal(len(qi)) if noisy_qd else qdot
         tau = pd_torque(q_read, qdot_read, q_d[i], qd_d[i], kp[i], kd[i], ff, lim)  # Eq. 20, in NumPy
         rec["q"][i], rec["qdot"][i], rec["qpos"][i], rec["qvel"][i], rec["torque"][i] = q, qdot, d.qpos, d.qvel, tau
-        d.ctrl[ai] = tau
+        d.ctrl[ai] = rec["torque"][max(i - delay, 0)]
         for _ in range(w.n_substeps):
             mujoco.mj_step(m, d)
         rec["sites"][i] = d.site_xpos[si]  # the step's forward pass: the kinematics of the state at t_i

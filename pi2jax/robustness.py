@@ -1,16 +1,21 @@
-"""``python -m pi2jax.robustness --policy DIR/policy.npz``: a policy under small perturbations.
+"""``python -m pi2jax.robustness --policy DIR/policy.npz [...]``: policies under small perturbations.
 
 A real robot does not run the policy exactly as learned: its schedule starts a little early or late,
-its gains are off by some percent, its joint sensors are noisy. This re-runs the time-indexed q_d,
-qd_d, K_P, K_D of a ``policy.npz`` in MuJoCo's C engine (:func:`pi2jax.replay.simulate_in_c`) under such
-perturbations and reports, per perturbation, how often the task still succeeds (its summary's
-"success") and the median cost, the first row being the unperturbed run.
+its gains are off by some percent, its joint sensors are noisy, its links weigh more or less than
+the model says, its motors make more or less torque, its controller acts a step late, the door's
+hinge sticks more. This re-runs the time-indexed q_d, qd_d, K_P, K_D of a ``policy.npz`` in MuJoCo's
+C engine (:func:`pi2jax.replay.simulate_in_c`) under such perturbations and reports, per
+perturbation, how often the task still succeeds (its summary's "success") and the median cost, the
+first row being the unperturbed run.
 
 Time shifts and gain errors act on the arrays before the run (:func:`shift`, :func:`scale_gains`;
 a shift is a whole number of control steps: the default ones the nearest to SHIFTS_S, named by the
 shift they make, e.g. "shift +12 ms" at a 4 ms control step); sensor noise acts inside it
-(``simulate_in_c``'s ``q_noise``, ``qdot_noise``). A run is scored with the arrays it ran (a gain
-error changes the gain cost too).
+(``simulate_in_c``'s ``q_noise``, ``qdot_noise``), and so do model errors (its ``errors``, one kind
+at a time, the same factor on every element it reaches: :func:`pi2jax.physics.model_errors.fixed`;
+MODEL_ERRORS lists the kinds and magnitudes, each of both signs; a kind that changes nothing in the
+task's model, e.g. friction on joints that have none, is left out). A run is scored with the arrays
+it ran (a gain error changes the gain cost too).
 """
 
 from __future__ import annotations
@@ -29,6 +34,17 @@ GAIN_ERRORS = (-0.10, 0.10)  # relative, all joints
 JOINT_GAIN_ERROR = -0.10  # relative, one joint at a time
 NOISE_LEVELS = ((0.001, 0.02), (0.003, 0.05))  # (q [rad], qdot [rad/s]) standard deviations
 TRIALS = 10  # noise seeds per noise level
+MODEL_ERRORS = {  # kind: magnitudes (relative, each of both signs; the delay in control steps)
+    "mass": (0.1, 0.2),
+    "joint_damping": (0.5,),
+    "joint_friction": (0.5,),
+    "object_damping": (0.15, 0.3),
+    "object_friction": (0.15, 0.3),
+    "object_stiffness": (0.15, 0.3),
+    "torque": (0.05, 0.1),
+    "gravity": (0.05, 0.1),
+    "delay": (1, 2, 4),
+}
 
 
 @dataclass(frozen=True)
@@ -39,7 +55,8 @@ class Perturbation:
     control steps); gain_factor: K_P' = gain_factor K_P, K_D' = sqrt(gain_factor) K_D, on joint
     ``gain_joint`` (a joint name) only or on all joints (None); q_noise, qdot_noise: sensor-noise
     standard deviations [rad, rad/s]; trials: runs, each with its own noise seed (1 where there is
-    no noise)."""
+    no noise); error_kind, error_value: one model error (:func:`pi2jax.physics.model_errors.fixed`:
+    a kind of MODEL_ERRORS and its relative value, or the delay in control steps; None: none)."""
 
     name: str
     shift_s: float = 0.0
@@ -48,6 +65,8 @@ class Perturbation:
     q_noise: float = 0.0
     qdot_noise: float = 0.0
     trials: int = 1
+    error_kind: str | None = None
+    error_value: float = 0.0
 
     @property
     def noisy(self) -> bool:
@@ -82,14 +101,41 @@ def _shifts(dt: float | None) -> list[Perturbation]:
     return [Perturbation(f"shift {round(1000 * k * dt, 3):+g} ms", shift_s=k * dt) for k in steps]
 
 
+def model_error_perturbations(task=None) -> list[Perturbation]:
+    """One perturbation per kind of MODEL_ERRORS, magnitude and sign ("mass -20%", "delay 2
+    steps"); with ``task``, only the kinds that change something in its model."""
+    out = []
+    for kind, magnitudes in MODEL_ERRORS.items():
+        if task is not None and not _reaches(task, kind):
+            continue
+        for m in magnitudes:
+            if kind == "delay":
+                out.append(Perturbation(f"delay {m} step{'s' * (m != 1)}", error_kind=kind,
+                                        error_value=float(m)))
+            else:
+                out += [Perturbation(f"{kind} {_percent(v)}", error_kind=kind, error_value=v)
+                        for v in (-m, m)]
+    return out
+
+
+def _reaches(task, kind: str) -> bool:
+    from pi2jax.physics import model_errors
+    from pi2jax.physics.model_source import open_model
+
+    m = open_model(task.info.model_file)
+    layout = model_errors.Layout.of(m, task.spec.wiring)
+    return model_errors.reaches(m, layout, kind, task.spec.wiring.feedforward)
+
+
 def default_perturbations(joint_names, trials: int = TRIALS,
-                          dt: float | None = None) -> list[Perturbation]:
+                          dt: float | None = None, task=None) -> list[Perturbation]:
     """The default set: time shifts of SHIFTS_S, all-joint gain errors of GAIN_ERRORS, the
     sensor-noise levels of NOISE_LEVELS (``trials`` seeds each), and each joint's gain off by
     JOINT_GAIN_ERROR alone. joint_names: (D,) the task's joints; dt: the control step [s]: given,
     each shift is the nearest whole number of steps (:func:`nearest_steps`), named by the shift it
-    makes, and a shift that rounds to no step, or to the steps of one before it, is left out. The
-    nominal run is not part of the set (evaluate adds it)."""
+    makes, and a shift that rounds to no step, or to the steps of one before it, is left out; task:
+    given, the model errors that change something in its model follow
+    (:func:`model_error_perturbations`). The nominal run is not part of the set (evaluate adds it)."""
     if trials < 1:
         raise ValueError(f"trials must be >= 1, not {trials}")
     out = _shifts(dt)
@@ -99,6 +145,8 @@ def default_perturbations(joint_names, trials: int = TRIALS,
     out += [Perturbation(f"gain {j} {_percent(JOINT_GAIN_ERROR)}",
                          gain_factor=1.0 + JOINT_GAIN_ERROR, gain_joint=str(j))
             for j in joint_names]
+    if task is not None:
+        out += model_error_perturbations(task)
     return out
 
 
@@ -180,9 +228,16 @@ def run_one(task, arrays, p: Perturbation, seed: int = 0) -> dict:
     run_arrays = perturbed(task, arrays, p)
     plan = Plan(*(jnp.asarray(a, jnp.float32) for a in run_arrays))
     costs, success = [], []
+    errors = None
+    if p.error_kind is not None:
+        from pi2jax.physics import model_errors
+        from pi2jax.physics.model_source import open_model
+
+        layout = model_errors.Layout.of(open_model(task.info.model_file), task.spec.wiring)
+        errors = model_errors.fixed(layout, p.error_kind, p.error_value)
     for t in range(p.trials if p.noisy else 1):
         noise = {"q_noise": p.q_noise, "qdot_noise": p.qdot_noise, "rng": trial_rng(seed, t)}
-        rec = simulate_in_c(task, *run_arrays, **(noise if p.noisy else {}))
+        rec = simulate_in_c(task, *run_arrays, **(noise if p.noisy else {}), errors=errors)
         cost, _, summary = score(task, rec, plan)
         costs.append(cost)
         success.append(float(summary["success"]) if "success" in summary else None)
@@ -196,11 +251,13 @@ def run_one(task, arrays, p: Perturbation, seed: int = 0) -> dict:
 def evaluate(task, arrays, perturbations=None, seed: int = 0, trials: int = TRIALS) -> list[dict]:
     """Re-run the policy ``arrays`` ((q_d, qd_d, kp, kd), (N, D) each) of ``task`` in MuJoCo C under
     each perturbation (default: :func:`default_perturbations` with ``trials`` noise seeds, its time
-    shifts whole control steps of the task's dt). Returns
+    shifts whole control steps of the task's dt, and the model errors that reach the task's model).
+    Returns
     one row per perturbation (see :func:`run_one`), the nominal (unperturbed) run first. ``seed``
     picks the sensor noise. Prints nothing."""
     if perturbations is None:
-        perturbations = default_perturbations(task.info.joint_names, trials, dt=task.spec.dmp.dt)
+        perturbations = default_perturbations(task.info.joint_names, trials, dt=task.spec.dmp.dt,
+                                              task=task)
     arrays = tuple(np.asarray(a, float) for a in arrays)
     shape = (task.spec.dmp.n_steps, task.spec.dmp.n_dofs)
     if len(arrays) != 4 or any(a.shape != shape for a in arrays):
@@ -216,6 +273,24 @@ def versions() -> dict:
 
     return {"python": platform.python_version(), "numpy": np.__version__,
             "mujoco": mujoco.__version__, "pi2jax": pi2jax.__version__}
+
+
+def pooled(per_policy: list[list[dict]]) -> list[dict]:
+    """The rows of several policies' :func:`evaluate` (the same perturbations, in the same order)
+    pooled per perturbation: name, params, trials (all policies' runs), successes, success_rate,
+    median_cost, policies_succeeding (policies whose every run succeeds; None without a success
+    measure)."""
+    out = []
+    for rows in zip(*per_policy):
+        costs = [c for r in rows for c in r["costs"]]
+        known = all(r["successes"] is not None for r in rows)
+        k = sum(r["successes"] for r in rows) if known else None
+        every = sum(r["successes"] == r["trials"] for r in rows) if known else None
+        out.append({"name": rows[0]["name"], "params": rows[0]["params"], "trials": len(costs),
+                    "successes": k, "success_rate": k / len(costs) if known else None,
+                    "median_cost": float(np.median(costs)), "policies": len(rows),
+                    "policies_succeeding": every})
+    return out
 
 
 def table(rows: list[dict]) -> list[str]:
@@ -250,8 +325,10 @@ def parser():
     from pi2jax import cli
 
     p = cli.Parser(prog=PROG, description=__doc__.splitlines()[0].strip("`"))
-    p.add_argument("--policy", type=Path, required=True,
-                   help="a policy.npz written by python -m pi2jax.train")
+    p.add_argument("--policy", type=Path, required=True, nargs="+", metavar="POLICY",
+                   help="one or more policy.npz written by python -m pi2jax.train for one task (e.g. "
+                        "the seeds of a --seeds run: runs/x/seed_*/policy.npz); with several, each "
+                        "perturbation's successes are pooled over them")
     p.add_argument("--task", default=None,
                    help="the task to run it on (default: the one recorded in the policy, if built in; "
                         "as for python -m pi2jax.replay)")
@@ -260,7 +337,7 @@ def parser():
     p.add_argument("--seed", type=cli.bounded_int(0, 2**32 - 1), default=0,
                    help="seed of the sensor noise (default 0)")
     p.add_argument("--out", type=Path, default=None, metavar="FILE.json",
-                   help="where to write the results (default: robustness.json beside the policy)")
+                   help="where to write the results (default: robustness.json beside the first policy)")
     return p
 
 
@@ -274,26 +351,38 @@ def main(argv=None) -> int:
         return cli.error(PROG, message)
 
     cli.check_environment(PROG)  # before anything imports jax
-    out = args.out if args.out is not None else args.policy.parent / "robustness.json"
+    policies = list(args.policy)
+    out = args.out if args.out is not None else policies[0].parent / "robustness.json"
     if not out.parent.is_dir():
         return error(f"--out {out}: no directory {out.parent}")
     try:
         cli.setup_cpu()
-        _, task, arrays = load_checked(args.policy, args.task)
+        loaded = [load_checked(path, args.task)[1:] for path in policies]
     except ValueError as err:
         return error(str(err))
+    task = loaded[0][0]
+    for path, (other, _) in zip(policies, loaded):
+        if other.info.name != task.info.name:
+            return error(f"--policy {path} is of task {other.info.name!r}, the first of "
+                         f"{task.info.name!r}: one task at a time")
     start = time.perf_counter()
-    rows = evaluate(task, arrays, seed=args.seed, trials=args.trials)
+    per_policy = [evaluate(task, arrays, seed=args.seed, trials=args.trials) for _, arrays in loaded]
+    rows = per_policy[0] if len(policies) == 1 else pooled(per_policy)
     elapsed = time.perf_counter() - start
     runs = sum(r["trials"] for r in rows)
-    print(f"{task.info.name}: {args.policy} in MuJoCo C under {len(rows) - 1} perturbations "
+    what = policies[0] if len(policies) == 1 else f"{len(policies)} policies"
+    print(f"{task.info.name}: {what} in MuJoCo C under {len(rows) - 1} perturbations "
           f"({runs} runs, {elapsed:.1f} s)")
     print("\n".join(table(rows)))
-    result = {"task": task.info.name, "policy": str(args.policy), "seed": args.seed,
-              "trials": args.trials, "dt": task.spec.dmp.dt, "elapsed_s": elapsed,
-              "versions": versions(), "rows": rows}
+    result = {"task": task.info.name,
+              "policy": str(policies[0]) if len(policies) == 1 else [str(p) for p in policies],
+              "seed": args.seed, "trials": args.trials, "dt": task.spec.dmp.dt, "elapsed_s": elapsed,
+              "versions": versions(), "rows": rows,
+              "per_policy": [{"policy": str(p), "rows": r} for p, r in zip(policies, per_policy)]}
     try:
-        out.write_text(json.dumps(jsonable(result), indent=1, allow_nan=False) + "\n")
+        from pi2jax.files import rundir
+
+        rundir.write_text(out, json.dumps(jsonable(result), indent=1, allow_nan=False) + "\n")
     except OSError as err:
         return error(f"cannot write --out {out}: {err.strerror or type(err).__name__}")
     print(f"wrote {out}")

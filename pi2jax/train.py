@@ -36,7 +36,8 @@ PROG = "python -m pi2jax.train"
 OUTPUTS = ("history.csv", "policy.npz", "summary.json", "learning_curve.png")
 FLAGS = {"task": "--task", "seed": "--seed", "seeds": "--seeds", "n_rollouts": "--rollouts",
          "n_elite": "--elites", "bound_gain_weights": "--bound-gain-weights", "engine": "--engine",
-         "updates": "--updates", "method": "--method"}  # RunConfig's field: the flag that sets it
+         "updates": "--updates", "method": "--method",
+         "randomize": "--randomize"}  # RunConfig's field: the flag that sets it
 
 
 def parser() -> argparse.ArgumentParser:
@@ -68,6 +69,12 @@ def parser() -> argparse.ArgumentParser:
                    help="the update: pi2 (Table 1, default), pibb (PI^BB), pi2-cma (PI²-CMA), pi2-csa (PI² with an "
                         "adapted step size), or a "
                         "registered or module.path:Class method; docs/library.md")
+    p.add_argument("--randomize", type=cli.randomization, default=None, metavar="KIND=R,...",
+                   help="each noisy roll-out draws its own model and actuator errors: factors from "
+                        "U(1-R, 1+R) for mass, joint_damping, joint_friction, object_damping, "
+                        "object_friction, object_stiffness, torque, gravity (the feed-forward), and "
+                        "a delay of 0..R control steps (mjx only), e.g. mass=0.2,torque=0.1,delay=2; "
+                        "the evaluation stays nominal (default none; docs/robustness.md)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     distributed.add_arguments(p)
     return p
@@ -230,7 +237,9 @@ def _resume(args, meta: dict, out: Path) -> RunConfig:
 
 def _build_task(config: RunConfig):
     """The configured task; ValueError (one line) for anything that keeps it from being built."""
+    from pi2jax.base import error_spec
     from pi2jax.engines import use_engine
+    from pi2jax.learner import randomization
     from pi2jax.methods import with_method
     from pi2jax.tasks import accepts, contract, make_task
 
@@ -250,7 +259,8 @@ def _build_task(config: RunConfig):
     if config.bound_gain_weights:
         task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
     task = task if config.method is None else with_method(task, config.method)
-    return task if config.engine is None else use_engine(task, config.engine)  # None: the task's own
+    task = task if config.engine is None else use_engine(task, config.engine)  # None: the task's own
+    return randomization.randomized(task, **error_spec.parse(config.randomize))
 
 
 def _runtime_info(mesh, engine) -> dict:
@@ -513,6 +523,8 @@ def _train(run: _Run, state, key, t_start: float) -> int:
     resumed = "" if args.resume is None else f", resumed at update {start}"
     learners = f", {n_seeds} seeds ({seeds[0]}-{seeds[-1]})" if batched else ""
     method = "" if config.method == "pi2" else f", {config.method}"
+    if config.randomize != "none":
+        method += f", randomised roll-outs ({config.randomize})"
     print(f"{info.name}{method}: K = {spec.n_rollouts} new + {spec.n_elite} elite roll-outs, N = {spec.dmp.n_steps} steps, "
           f"{updates} updates{learners}, {config.engine} ({devices}){resumed}; compiled in {compile_s:.1f} s"
           f"{' (lowered iteration from the cache)' if step.from_export else ''}", file=sys.stderr)

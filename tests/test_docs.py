@@ -208,9 +208,10 @@ def accept(seg: list[str]) -> None:
         from pi2jax.tasks import factory
 
         factory(args.task)  # a known task, or an importable module:function
-    policy = getattr(args, "policy", None)
-    if policy is not None and policy.parts[0] == "docs":
-        assert (ROOT / policy).is_file(), f"no committed policy {policy}"
+    policies = getattr(args, "policy", None)
+    for policy in policies if isinstance(policies, list) else [policies] * (policies is not None):
+        if policy.parts[0] == "docs":
+            assert (ROOT / policy).is_file(), f"no committed policy {policy}"
 
 
 def test_every_block_has_a_known_kind():

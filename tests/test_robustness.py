@@ -195,7 +195,11 @@ def test_cli_end_to_end_on_a_trained_policy(trained_policy, tmp_path, capsys):
     assert {"mujoco", "numpy", "python"} <= set(result["versions"])
     rows = result["rows"]
     assert rows[0]["name"] == "nominal" and rows[0]["params"]["shift_s"] == 0.0
-    assert len(rows) == 1 + 4 + 2 + 2 + 3
+    # shifts, all-joint gains, noise levels, each joint's gain; then the model errors that reach the
+    # Phantom: mass (2 magnitudes x 2 signs), its joints' damping (1 x 2), torque (2 x 2), its gravity
+    # compensation (2 x 2), delay (3); not its joints' friction (it has none), nor object errors
+    assert len(rows) == 1 + 4 + 2 + 2 + 3 + 4 + 2 + 4 + 4 + 3
+    assert [r["name"] for r in rows[-3:]] == ["delay 1 step", "delay 2 steps", "delay 4 steps"]
     assert all(r["trials"] == (2 if r["params"]["q_noise"] > 0 else 1) for r in rows)
     lines = out.strip().splitlines()
     assert any(line.startswith("nominal") and f"{rows[0]['successes']}/1" in line for line in lines)
@@ -233,3 +237,82 @@ def test_shifts_round_to_whole_control_steps():
     coarse = rb.default_perturbations(("a",), trials=1, dt=0.02)
     assert [p.name for p in coarse if p.shift_s] == ["shift -20 ms", "shift +20 ms"]
     assert not [p for p in rb.default_perturbations(("a",), trials=1, dt=0.05) if p.shift_s]
+
+
+def _simulate_with_errors(task, q_d, qd_d, kp, kd, mass, torque, delay) -> dict:
+    """The reference of a model error in the replay, written out by hand: every body's mass and
+    inertia times ``mass`` (its gravity compensation, the nominal mass's), each controlled joint's motor gear and force range times ``torque``,
+    each commanded torque applied ``delay`` steps late (the first one until then)."""
+    import mujoco
+
+    from pi2jax.physics.model_source import open_model
+
+    w = task.spec.wiring
+    m = open_model(task.info.model_file)
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = np.asarray(task.data.qpos, float), np.asarray(task.data.qvel, float)
+    mujoco.mj_forward(m, d)
+    m.body_mass[:] *= mass
+    m.body_inertia[:] *= mass
+    m.body_gravcomp[:] /= mass  # the gravity compensation stays the nominal model's
+    joints = [int(m.dof_jntid[i]) for i in w.dof_idx]
+    for a, j in zip(w.act_idx, joints):
+        m.actuator_gear[a, 0] *= torque
+        m.jnt_actfrcrange[j] *= torque
+    qi, di, ai = list(w.qpos_idx), list(w.dof_idx), list(w.act_idx)
+    lim = np.asarray(task.hyper.tau_limit, float)
+    q_out, commands = [], []
+    for i in range(q_d.shape[0]):
+        q, qdot = d.qpos[qi].copy(), d.qvel[di]
+        commands.append(np.clip(-kp[i] * (q - q_d[i]) - kd[i] * (qdot - qd_d[i]), -lim, lim))
+        q_out.append(q)
+        d.ctrl[ai] = commands[max(i - delay, 0)]
+        mujoco.mj_step(m, d)
+    return {"q": np.array(q_out), "torque": np.array(commands)}
+
+
+def test_model_errors_in_the_replay_follow_the_hand_written_reference(phantom_task, initial_arrays):
+    from pi2jax.physics import model_errors as me
+
+    layout = me.Layout.of(phantom_task.model, phantom_task.spec.wiring)
+    nominal = me.fixed(layout, "delay", 0)
+    _assert_same(replay.simulate_in_c(phantom_task, *initial_arrays, errors=nominal),
+                 _simulate_before(phantom_task, *initial_arrays))
+    errors = me.fixed(layout, "mass", 0.3)._replace(torque=np.full(3, 0.8), delay=np.int32(2))
+    rec = replay.simulate_in_c(phantom_task, *initial_arrays, errors=errors)
+    ref = _simulate_with_errors(phantom_task, *initial_arrays, mass=1.3, torque=0.8, delay=2)
+    np.testing.assert_array_equal(rec["q"], ref["q"])
+    np.testing.assert_array_equal(rec["torque"], ref["torque"])
+
+
+def test_model_error_perturbations_reach_what_each_task_has():
+    from pi2jax.tasks import make_task
+
+    def kinds(name):
+        return {p.error_kind for p in rb.model_error_perturbations(make_task(name))}
+
+    assert kinds("phantom_viapoint") == {"mass", "joint_damping", "torque", "gravity", "delay"}
+    assert {"object_friction", "object_damping"} <= kinds("cbi_door")
+    assert "gravity" in kinds("kuka_viapoint")
+    from examples.planar_dwell import make_task as dwell  # no gravity compensation
+
+    assert {p.error_kind for p in rb.model_error_perturbations(dwell())} == {
+        "mass", "joint_damping", "torque", "delay"}
+    names = [p.name for p in rb.model_error_perturbations()]
+    assert "mass -20%" in names and "object_friction +30%" in names and "delay 1 step" in names
+
+
+def test_several_policies_pool_their_successes(trained_policy, tmp_path, capsys):
+    out = tmp_path / "pooled.json"
+    code = rb.main(["--policy", str(trained_policy), str(trained_policy), "--trials", "1",
+                    "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    result = json.loads(out.read_text())
+    one = result["per_policy"][0]["rows"]
+    assert result["policy"] == [str(trained_policy)] * 2 and len(result["per_policy"]) == 2
+    for pooled, row in zip(result["rows"], one):
+        assert pooled["name"] == row["name"] and pooled["trials"] == 2 * row["trials"]
+        if row["successes"] is not None:
+            assert pooled["successes"] == 2 * row["successes"]
+            assert pooled["policies_succeeding"] == 2 * (row["successes"] == row["trials"])
+    assert "2 policies" in capsys.readouterr().out

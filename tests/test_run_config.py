@@ -13,9 +13,9 @@ from pi2jax import train
 from pi2jax.learner.run_config import BOUNDS, ConfigError, RunConfig
 from pi2jax.tasks import build
 
-# The keys of a checkpoint's config, as every checkpoint since --method holds them.
+# The keys of a checkpoint's config, as every checkpoint since --randomize holds them.
 KEYS = ["task", "seed", "seeds", "n_rollouts", "n_elite", "bound_gain_weights", "engine", "updates",
-        "method"]
+        "method", "randomize"]
 
 
 def one_line(err) -> str:
@@ -28,7 +28,8 @@ def one_line(err) -> str:
     RunConfig(task="phantom_viapoint"),
     RunConfig(task="examples.planar_dwell:make_task", seed=7, seeds=3, n_rollouts=6, n_elite=2,
               bound_gain_weights=True, engine="mujoco", updates=40, method="pi2-cma"),
-    RunConfig(task="kuka_viapoint", seed=2**32 - 1, n_elite=0, method="my.module:Method"),
+    RunConfig(task="kuka_viapoint", seed=2**32 - 1, n_elite=0, method="my.module:Method",
+              randomize="mass=0.2,torque=0.1,delay=2"),
 ])
 def test_the_json_round_trip_gives_an_equal_config(config):
     data = config.to_json()
@@ -66,6 +67,9 @@ def test_the_config_is_frozen_and_replace_checks_again():
     ("updates", 0, "an integer >= 1"),
     ("updates", None, "an integer >= 1"),
     ("method", "bogus", "must be one of pi2, pibb, pi2-cma"),
+    ("randomize", "delay=2,mass=0.2", "the canonical text of a randomisation"),  # not in order
+    ("randomize", "mass=1.5", "the canonical text of a randomisation"),
+    ("randomize", None, "the canonical text of a randomisation"),
 ])
 def test_every_fields_bad_value_is_refused_in_one_line(field, value, rule):
     good = RunConfig(task="phantom_viapoint").to_json()
@@ -130,6 +134,8 @@ def test_an_old_checkpoints_config_is_read_as_it_was_meant():
     before_seeds = {k: v for k, v in before_methods.items() if k != "seeds"}
     config = RunConfig.from_json(before_seeds, built=True)
     assert config.seeds == 1 and config.method == "pi2" and config.to_json() == now
+    before_randomize = {k: v for k, v in now.items() if k != "randomize"}
+    assert RunConfig.from_json(before_randomize, built=True).randomize == "none"
 
 
 @pytest.mark.parametrize("field", sorted(BOUNDS))

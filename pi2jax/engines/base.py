@@ -25,13 +25,17 @@ class Engine:
     shards: a batch may be split over JAX devices with ``shard_map`` (a mesh is worth making);
     exports: a compiled iteration with this engine may be kept with ``jax.export``
     (:mod:`pi2jax.learner.exported`; a host callback cannot be); differentiable: ``jax.grad`` flows
-    through :meth:`roll_out`.
+    through :meth:`roll_out`; randomizes: :meth:`roll_out` takes a roll-out's model errors
+    (:class:`pi2jax.physics.model_errors.ModelErrors`), so a randomised task can run in it;
+    delays: it applies their control delay too.
     """
 
     name: ClassVar[str] = ""
     shards: ClassVar[bool] = False
     exports: ClassVar[bool] = False
     differentiable: ClassVar[bool] = False
+    randomizes: ClassVar[bool] = False
+    delays: ClassVar[bool] = False
 
     @classmethod
     def for_task(cls, task) -> Engine:
@@ -39,10 +43,20 @@ class Engine:
         outside jit when a task is switched to this engine, so a bad model fails there."""
         return cls()
 
-    def roll_out(self, task, plan: Plan) -> Record:
+    def roll_out(self, task, plan: Plan, errors=None) -> Record:
         """The PD law of Eq. 20 along ``plan`` ((N, D) each) from the task's start state
-        (``task.data``), with the task's model and torque limits. Pure and vmappable."""
+        (``task.data``), with the task's model and torque limits. Pure and vmappable. errors: the
+        roll-out's model errors (only where the engine ``randomizes``; None: the nominal model)."""
         raise NotImplementedError
+
+    def check_randomized(self, task) -> None:
+        """ValueError (one line) if this engine cannot run ``task``'s model errors."""
+        name = self.name or type(self).__name__
+        if not self.randomizes:
+            raise ValueError(f"the {name} engine cannot run randomised roll-outs (model errors)")
+        if task.spec.wiring.max_delay and not self.delays:
+            raise ValueError(f"the {name} engine cannot delay the PD law: randomise the delay "
+                             "with the mjx engine")
 
     def roll_outs(self, task, plans: Plan, mesh: jax.sharding.Mesh | None = None) -> Record:
         """A batch of plans ((M, N, D) each) in, their records (leading axis M) out: :meth:`roll_out`

@@ -17,6 +17,8 @@ class MJX(Engine):
     shards = True
     exports = True
     differentiable = True
+    randomizes = True
+    delays = True
 
-    def roll_out(self, task, plan: Plan) -> Record:
-        return simulate(task.model, task.data, plan, task.spec.wiring, task.hyper.tau_limit)
+    def roll_out(self, task, plan: Plan, errors=None) -> Record:
+        return simulate(task.model, task.data, plan, task.spec.wiring, task.hyper.tau_limit, errors)

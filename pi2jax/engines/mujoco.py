@@ -12,9 +12,12 @@ Their sum is -kp (q - q_d) - kd (qdot - qd_d), and the joint's ``actuatorfrcrang
 the state, so ``mujoco.rollout`` runs whole roll-outs in C, on all cores. Only the physics leaves
 JAX: the DMPs, gain schedules, costs and the PI² update stay in the same compiled iteration.
 
-Limits: feed-forward "none", one physics step per control step, no actuator activations, and the
-model is the MJCF file ``model_file`` (changes made to a task's ``mjx.Model`` are not seen here).
-Not differentiable (use the "mjx" engine for gradients).
+Limits: feed-forward "none", one physics step per control step, no actuator activations, no control
+delay (the PD law acts inside MuJoCo's actuators, on the current state), and the model is the MJCF
+file ``model_file`` (changes made to a task's ``mjx.Model`` are not seen here). A randomised
+roll-out's other model errors run in a copy of the model per roll-out
+(:func:`pi2jax.physics.model_errors.apply_to_mjmodel`). Not differentiable (use the "mjx" engine
+for gradients).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import numpy as np
 
 from pi2jax.maths.control import pd_torque
 from pi2jax.engines.base import Engine
+from pi2jax.physics.model_errors import ModelErrors, apply_to_mjmodel
 from pi2jax.physics.model_source import describe, open_spec
 from pi2jax.physics.rollout import Plan, Record, Wiring
 
@@ -48,6 +52,7 @@ class MuJoCo(Engine):
     n_threads: int = 0
 
     name = "mujoco"
+    randomizes = True
 
     @classmethod
     def for_task(cls, task) -> MuJoCo:
@@ -57,8 +62,8 @@ class MuJoCo(Engine):
         pd_actuator_model(engine)  # build it now, outside jit, so that a bad model fails here
         return engine
 
-    def roll_out(self, task, plan: Plan) -> Record:
-        return simulate(self, task.data, plan, task.hyper.tau_limit)
+    def roll_out(self, task, plan: Plan, errors=None) -> Record:
+        return simulate(self, task.data, plan, task.hyper.tau_limit, errors)
 
 
 class PDActuatorModel:
@@ -68,6 +73,9 @@ class PDActuatorModel:
         w = engine.wiring
         if w.feedforward != "none" or w.n_substeps != 1:
             raise ValueError("the mujoco engine needs feedforward 'none' and one physics step per control step")
+        if w.max_delay:
+            raise ValueError("the mujoco engine cannot delay the PD law (it acts inside MuJoCo's "
+                             "actuators, on the current state): randomise the delay with the mjx engine")
         spec = open_spec(engine.model_file)
         base = spec.compile()
         if base.na:
@@ -90,6 +98,9 @@ class PDActuatorModel:
                 act.gainprm[:3] = gain
                 act.biastype = mujoco.mjtBias.mjBIAS_NONE
                 act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        d = len(w.act_idx)
+        self.pd_actuators = (tuple(range(self.nu0, self.nu0 + d)),  # the -q and -qdot gains
+                             tuple(range(self.nu0 + d, self.nu0 + 2 * d)))
         self.sensor_adr = base.nsensordata
         for s in w.site_ids:
             spec.add_sensor(type=mujoco.mjtSensor.mjSENS_FRAMEPOS, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=base.site(s).name)
@@ -132,10 +143,11 @@ class PDActuatorModel:
             mujoco.mj_getState(m, d, out[i], spec)
         return out
 
-    def run(self, plan: Plan, qpos, qvel, time, warmstart, tau_limit):
+    def run(self, plan: Plan, qpos, qvel, time, warmstart, tau_limit, errors: ModelErrors | None = None):
         """All inputs with one leading batch axis B. Returns qpos (B, N, nq), qvel (B, N, nv), sites (B, N, S, 3),
         each the state before the n-th step. Roll-outs that all start from one state (the usual case) get
-        that state once: ``mujoco.rollout`` tiles a batch of one."""
+        that state once: ``mujoco.rollout`` tiles a batch of one. errors: (B, ...) each, a model per
+        roll-out (their delays must be 0)."""
         m = self.model
         nq, nv, n = m.nq, m.nv, plan.q_d.shape[1]
         same_start = all(np.all(x == x[:1]) for x in (qpos, qvel, time, warmstart))
@@ -147,6 +159,10 @@ class PDActuatorModel:
             else:  # vmapped over torque limits: one model per distinct limit
                 copies = {tuple(lim): self._limited_copy(lim) for lim in limits}
                 model = [copies[tuple(row)] for row in tau_limit]
+            if errors is not None:
+                base = model if isinstance(model, list) else [model] * len(tau_limit)
+                model = [apply_to_mjmodel(base[i], [x[i] for x in errors], self.wiring, self.pd_actuators)
+                         for i in range(len(tau_limit))]
             controls = self._controls.get(plan.q_d.shape)
             if controls is None:
                 controls = self._controls[plan.q_d.shape] = np.zeros((*plan.q_d.shape[:2], m.nu))
@@ -167,12 +183,13 @@ def pd_actuator_model(engine: MuJoCo) -> PDActuatorModel:
     return PDActuatorModel(engine)
 
 
-def simulate(engine: MuJoCo, data, plan: Plan, tau_limit: jax.Array) -> Record:
+def simulate(engine: MuJoCo, data, plan: Plan, tau_limit: jax.Array, errors: ModelErrors | None = None) -> Record:
     """The same roll-out as :func:`pi2jax.physics.rollout.simulate`, run by MuJoCo's C engine (vmappable, jittable).
 
     data: ``mjx.Data`` at the start state (qpos, qvel, time, qacc_warmstart are used); plan: (N, D) each;
-    tau_limit: (D,). Returns a :class:`Record` in the plan's dtype; the torque is Eq. 20 on the recorded
-    state, which is what the actuators applied.
+    tau_limit: (D,); errors: the roll-out's model errors (a delay is refused: see the module), or None.
+    Returns a :class:`Record` in the plan's dtype; the torque is Eq. 20 on the recorded state, which is
+    what the actuators were commanded.
     """
     native = pd_actuator_model(engine)
     m, w = native.model, engine.wiring
@@ -181,19 +198,24 @@ def simulate(engine: MuJoCo, data, plan: Plan, tau_limit: jax.Array) -> Record:
     shapes = (jax.ShapeDtypeStruct((n, m.nq), dtype), jax.ShapeDtypeStruct((n, m.nv), dtype),
               jax.ShapeDtypeStruct((n, len(w.site_ids), 3), dtype))
     ranks = (2, 2, 2, 2, 1, 1, 0, 1, 1)  # unbatched ranks of the callback's arguments, in order
+    extra = ()
+    if errors is not None:
+        ranks += (1, 1, 1, 1, 1, 0, 0)  # ModelErrors' fields
+        extra = tuple(errors)
 
     def host(*args):
         # vmap_method="expand_dims": every vmap adds a leading axis (size 1 where not batched)
         batch = np.broadcast_shapes(*(np.shape(a)[: np.ndim(a) - r] for a, r in zip(args, ranks)))
         flat = [np.broadcast_to(np.asarray(a, float), batch + np.shape(a)[np.ndim(a) - r:]).reshape(-1, *np.shape(a)[np.ndim(a) - r:])
                 for a, r in zip(args, ranks)]
-        q_d, qd_d, kp, kd, qpos, qvel, time, warm, lim = flat
-        outs = native.run(Plan(q_d, qd_d, kp, kd), qpos, qvel, time, warm, lim)
+        q_d, qd_d, kp, kd, qpos, qvel, time, warm, lim = flat[:9]
+        errs = ModelErrors(*flat[9:]) if len(flat) > 9 else None
+        outs = native.run(Plan(q_d, qd_d, kp, kd), qpos, qvel, time, warm, lim, errs)
         return tuple(o.reshape(batch + o.shape[1:]).astype(dtype) for o in outs)
 
     qpos, qvel, sites = jax.pure_callback(
         host, shapes, plan.q_d, plan.qd_d, plan.kp, plan.kd, data.qpos, data.qvel, data.time, data.qacc_warmstart,
-        tau_limit, vmap_method="expand_dims",
+        tau_limit, *extra, vmap_method="expand_dims",
     )
     q, qdot = qpos[:, jnp.array(w.qpos_idx)], qvel[:, jnp.array(w.dof_idx)]
     torque = pd_torque(q, qdot, plan.q_d, plan.qd_d, plan.kp, plan.kd, jnp.zeros_like(q), tau_limit)

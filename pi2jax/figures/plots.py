@@ -949,3 +949,36 @@ def optimizer_exploration(curves: Sequence[Mapping], path: str | os.PathLike, *,
 
     return _optimizer_panels(curves, path, title, ("task", "method", "counts", "exploration"),
                              "optimizer_exploration", "exploration / task's σ²", draw)
+
+
+def success_against_error(panels: Sequence[Mapping], path: str | os.PathLike, *,
+                          title: str | None = None) -> Figure:
+    """Success against error magnitude (benchmarks/randomized.py): one panel per kind of error,
+    the share of policies that succeed against the error's value (0: the nominal model), one line
+    per training (e.g. nominal, randomised).
+
+    panels: dicts with "name" (the panel's title), "xlabel", "x" (P,) the error values and
+    "series" {label: (P,) success shares in [0, 1]}. Returns the saved and closed figure."""
+    if not panels:
+        raise ValueError("success_against_error: no panels to plot")
+    labels = list(dict.fromkeys(label for p in panels for label in p["series"]))
+    styles = {label: dict(color=f"C{i % 10}", marker="os^v"[i % 4]) for i, label in enumerate(labels)}
+    n_rows, n_cols = _grid(len(panels), 4)
+    with _figure(path, _panel_width(n_cols), ROW_HEIGHT_IN * n_rows + 0.6) as fig:
+        axes = fig.subplots(n_rows, n_cols, squeeze=False)
+        for ax, panel in zip(axes.flat, panels):
+            x = _array("x", panel["x"], 1)
+            order = np.argsort(x)
+            for label, values in panel["series"].items():
+                y = _array(f"series[{label!r}]", values, 1)
+                if y.shape != x.shape:
+                    raise ValueError(f"success_against_error: series {label!r} of {panel['name']!r} "
+                                     f"must be {x.shape}, got {y.shape}")
+                ax.plot(x[order], y[order], label=label, linewidth=1.3, **styles[label])
+            ax.set_ylim(-0.05, 1.05)
+            ax.set_title(panel["name"])
+            ax.set_xlabel(panel.get("xlabel", "error"))
+            ax.set_ylabel("policies that succeed")
+            ax.grid(True, alpha=0.3)
+        _finish_panels(fig, axes, len(panels), title)
+    return fig

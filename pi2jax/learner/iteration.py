@@ -24,6 +24,7 @@ from pi2jax.learner import exported
 from pi2jax.base.runtime import jit as _jit
 from pi2jax.learner.optimizer import LearnerState, for_task
 from pi2jax.learner.plans import plan, policy_basis
+from pi2jax.physics import model_errors
 from pi2jax.physics.rollout import Plan, Record
 from pi2jax.learner.task import GROUPS, Task
 
@@ -42,6 +43,7 @@ __all__ = [
     "plan",
     "policy_basis",
     "roll_out",
+    "rollout_errors",
     "seed_keys",
 ]
 
@@ -96,16 +98,37 @@ def _check_params(task: Task, params: dict) -> None:
                              f"{(n, *shape)} per time step), got {jnp.shape(params[g])}")
 
 
-def roll_out(task: Task, params: dict):
+def roll_out(task: Task, params: dict, errors: model_errors.ModelErrors | None = None):
     """One roll-out of one parameter sample: plan, physics (the task's engine), costs.
 
-    params: {"traj": ([N,] D, B), "gain": ([N,] D, B_K)}. Returns (plan, record,
-    step_costs {name: (N,)}, terminal_costs {name: ()})."""
+    params: {"traj": ([N,] D, B), "gain": ([N,] D, B_K)}; errors: the roll-out's model and
+    actuator errors (:mod:`pi2jax.physics.model_errors`), or None for the nominal model. Returns
+    (plan, record, step_costs {name: (N,)}, terminal_costs {name: ()})."""
     _check_params(task, params)
     p = plan(task, params)
-    record = task.spec.engine.roll_out(task, p)
+    engine = task.spec.engine
+    record = engine.roll_out(task, p) if errors is None else engine.roll_out(task, p, errors)
     step, terminal = task.spec.cost_fn(record, p, task.hyper.cost, task.spec.dmp.dt)
     return p, record, step, terminal
+
+
+ERRORS_STREAM = 0x6D6F64  # folded into an update's key for its roll-outs' model errors
+
+
+def rollout_errors(task: Task, key: jax.Array, n_new: int) -> model_errors.ModelErrors | None:
+    """The model errors of an update's batch: the K noisy roll-outs' own, drawn from ``key``
+    (folded with ERRORS_STREAM, so the exploration noise is the one a nominal run draws), and the
+    nominal model for row K + 1, the evaluation. Leaves (K + 1, ...). None for a task that is not
+    randomised (``task.hyper.randomize == ()``)."""
+    ranges = task.hyper.randomize
+    if not isinstance(ranges, model_errors.Ranges):
+        return None
+    wiring = task.spec.wiring
+    layout = model_errors.Layout.of(task.model, wiring)
+    keys = jax.random.split(jax.random.fold_in(key, ERRORS_STREAM), n_new)
+    drawn = jax.vmap(lambda k: model_errors.draw(k, ranges, layout, wiring.max_delay))(keys)
+    return jax.tree.map(lambda a, b: jnp.concatenate([a, b.astype(a.dtype)[None]]), drawn,
+                        model_errors.nominal(layout))
 
 
 def _totals(step: dict, terminal: dict, n_steps: int):
@@ -160,7 +183,12 @@ def iteration(task: Task, state: LearnerState, key: jax.Array, mesh: jax.shardin
     # The K noisy roll-outs and, as row K + 1, the noiseless one of theta: one batch, one physics scan.
     samples, _ = opt.ask(key, state, params)
     rows = _with_theta(samples, state.theta)
-    plans, records, step_all, terminal_all = spec.engine.batched(roll_out, mesh)(task, rows)
+    errors = rollout_errors(task, key, n_new)
+    if errors is None:
+        batch = spec.engine.batched(roll_out, mesh)(task, rows)
+    else:
+        batch = spec.engine.batched(lambda task, row: roll_out(task, *row), mesh)(task, (rows, errors))
+    plans, records, step_all, terminal_all = batch
     step = {k: v[:n_new] for k, v in step_all.items()}
     terminal = {k: v[:n_new] for k, v in terminal_all.items()}
     last = lambda tree: jax.tree.map(lambda x: x[n_new], tree)  # noqa: E731

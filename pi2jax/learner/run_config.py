@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from pi2jax.base import error_spec
 from pi2jax.engines import ENGINES
 from pi2jax.methods import METHODS
 
@@ -26,7 +27,7 @@ BOUNDS = {  # field: (smallest, largest or None), for the fields that are intege
     "n_elite": (0, None),
     "updates": (1, None),
 }
-OLD_DEFAULTS = {"seeds": 1, "method": "pi2"}  # what checkpoints from before these keys ran
+OLD_DEFAULTS = {"seeds": 1, "method": "pi2", "randomize": "none"}  # what checkpoints from before these keys ran
 OLD_KEYS = {"optimizer": "method"}  # a key's earlier name: the name it has now
 
 
@@ -51,6 +52,13 @@ def _int_rule(field: str) -> tuple:
     return (lambda v: _is_int(v) and lo <= v <= hi), f"must be an integer from {lo} to {hi}"
 
 
+def _is_randomization(value) -> bool:
+    try:
+        return isinstance(value, str) and error_spec.canonical(value) == value
+    except ValueError:
+        return False
+
+
 def _or_none(check_rule: tuple) -> tuple:
     check, rule = check_rule
     return (lambda v: v is None or check(v)), f"{rule}, or None for the task's own"
@@ -63,7 +71,8 @@ class RunConfig:
     ``seed..seed+seeds-1``), the new roll-outs and elites per update (None: the task's own),
     whether the gain weights are clipped too, the engine that runs the roll-outs, the number of
     updates and the update method (names of ``pi2jax.engines.ENGINES`` and
-    ``pi2jax.methods.METHODS``, or ``module.path:Class``).
+    ``pi2jax.methods.METHODS``, or ``module.path:Class``), and the model errors its noisy roll-outs
+    draw (the canonical text of :mod:`pi2jax.base.error_spec`, "none": nominal roll-outs).
 
     Checked when made (also by :meth:`replace`): a bad value is a :class:`ConfigError`, a
     ValueError of one line that names the field, the value and the rule."""
@@ -77,6 +86,7 @@ class RunConfig:
     engine: str | None = None
     updates: int = 100
     method: str | None = None
+    randomize: str = error_spec.NONE
 
     def __post_init__(self):
         rules = {
@@ -90,6 +100,8 @@ class RunConfig:
             "engine": _or_none((ENGINES.knows, f"must be one of {ENGINES.choices()}")),
             "updates": _int_rule("updates"),
             "method": _or_none((METHODS.knows, f"must be one of {METHODS.choices()}")),
+            "randomize": (_is_randomization, "must be the canonical text of a randomisation "
+                          "(KIND=VALUE,... in the kinds' order, e.g. 'mass=0.2,delay=2', or 'none')"),
         }
         for name, (ok, rule) in rules.items():
             if not ok(getattr(self, name)):

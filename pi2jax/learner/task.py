@@ -109,6 +109,9 @@ class Hyper(NamedTuple):
     which the engine applies as well.
     method: the update method's own numbers (its ``default_params()``, e.g. PI²-CMA's
     variance floor; ``()`` for PI²), set with the method by :func:`pi2jax.methods.with_method`.
+    randomize: the half-widths of the model and actuator errors each noisy roll-out draws
+    (:class:`pi2jax.physics.model_errors.Ranges`), set by
+    :func:`pi2jax.learner.randomization.randomized`; ``()`` (default): every roll-out nominal.
     """
 
     h: jax.Array
@@ -122,6 +125,7 @@ class Hyper(NamedTuple):
     goal: jax.Array
     cost: dict
     method: object = ()
+    randomize: object = ()
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: compared by identity, as pytrees of arrays are
@@ -243,6 +247,14 @@ def hyper_problem(hyper: Hyper) -> str:
         v = values(v) if key.startswith("w_") else None
         if v is not None and not np.all(np.isfinite(v) & (v >= 0)):
             return f"hyper.cost[{key!r}] is a weight: it must be finite and >= 0, got {v}"
+    for kind, v in getattr(hyper.randomize, "_asdict", dict)().items():
+        v = values(v)
+        if v is None:
+            continue
+        top = np.inf if kind == "delay" else 1.0
+        if not (v.shape == () and np.isfinite(v) and 0 <= v < top):
+            rule = "finite and >= 0 (control steps)" if kind == "delay" else "in [0, 1)"
+            return f"hyper.randomize.{kind} must be {rule}, got {v}"
     gamma, h, lo, hi = (values(x) for x in (hyper.gamma, hyper.h, hyper.k_min, hyper.k_max))
     if gamma is not None and not (np.isfinite(gamma) and 0 < gamma <= 1):
         return f"hyper.gamma must be in (0, 1], got {gamma}"

@@ -80,15 +80,17 @@ def _skipping_solve(m, d):
 
 @_skipping_solve.def_vmap
 def _skipping_solve_batched(axis_size, in_batched, m, d):
-    m_axes, d_axes = (jax.tree.map(lambda b: 0 if b else None, x) for x in in_batched)
+    m_batched, d_batched = in_batched
+    if not jax.tree.reduce(lambda a, b: a or b, d_batched, False):  # a batch of models, one data
+        d = jax.tree.map(lambda x: jnp.broadcast_to(x, (axis_size, *jnp.shape(x))), d)
+        d_batched = jax.tree.map(lambda _: True, d_batched)
+    m_axes, d_axes = (jax.tree.map(lambda b: 0 if b else None, x) for x in (m_batched, d_batched))
     with unrolled_cholesky():  # also when the batching happens after the step was traced
-        if jax.tree.reduce(lambda a, b: a or b, in_batched[0], False):  # over models: no shared decision
-            out = jax.vmap(_solver.solve, in_axes=(m_axes, d_axes), axis_size=axis_size)(m, d)
-        else:
-            idle = jax.vmap(_rows_idle, in_axes=(d_axes,), axis_size=axis_size)(d)
-            solve = jax.vmap(_solver.solve, in_axes=(None, d_axes), axis_size=axis_size)
-            skip = jax.vmap(_without_solver, in_axes=(d_axes,), axis_size=axis_size)
-            out = jax.lax.cond(jnp.all(idle), lambda m, d: skip(d), solve, m, d)
+        # The decision reads the data only: a batch of models (randomised roll-outs) shares it too.
+        idle = jax.vmap(_rows_idle, in_axes=(d_axes,), axis_size=axis_size)(d)
+        solve = jax.vmap(_solver.solve, in_axes=(m_axes, d_axes), axis_size=axis_size)
+        skip = jax.vmap(_without_solver, in_axes=(d_axes,), axis_size=axis_size)
+        out = jax.lax.cond(jnp.all(idle), lambda m, d: skip(d), solve, m, d)
     return out, jax.tree.map(lambda _: True, out)
 
 

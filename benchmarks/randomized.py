@@ -1,0 +1,252 @@
+"""Nominal against randomised training: what learning under model and actuator errors buys and costs.
+
+    python -m benchmarks.randomized [--tasks T ...] [--seeds 10] [--out runs/randomized]
+                                    [--results benchmarks/results/randomized]
+    python -m benchmarks.randomized --report benchmarks/results/randomized/randomized.json
+
+Per task, two training runs of the task's defaults, each one ``python -m pi2jax.train --seeds S``
+run (the learners vmapped in one compiled function, seeds 0..S-1): nominal, and randomised with
+the task's RANGES (``--randomize``; fixed before the runs, the same for every seed). Every
+policy is then replayed in MuJoCo's C engine under the robustness command's perturbations, noise
+left out (``pi2jax.robustness.default_perturbations``: time shifts, gain errors, and each model
+error that reaches the task's model alone, of both signs, at two or three magnitudes), and scored
+by the task's success measure. The time per update of both is measured side by side in one
+process: each task's compiled iteration (one learner, the task's K), nominal and randomised, called
+in turn, ROUNDS rounds of CALLS calls, the median per call.
+
+Writes RESULTS/randomized.json (per policy and perturbation), randomized.md (the tables) and
+randomized-<task>.png (success against each error's magnitude, nominal against randomised).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+RANGES = {  # what each task's randomised run draws (pi2jax.train --randomize)
+    "phantom_viapoint": "mass=0.2,joint_damping=0.5,torque=0.1,delay=1",
+    "kuka_viapoint": "mass=0.25,joint_damping=0.5,torque=0.1,gravity=0.1",
+    "phantom_switch": "mass=0.2,object_damping=0.3,object_friction=0.3,object_stiffness=0.3,torque=0.15",
+    "cbi_door": "mass=0.2,joint_damping=0.5,object_damping=0.3,object_friction=0.35,torque=0.1",
+}
+TRAININGS = ("nominal", "randomised")
+ROUNDS, CALLS = 5, 10
+RESULTS = Path(__file__).resolve().parent / "results" / "randomized"
+
+
+def train(task: str, training: str, seeds: int, out: Path) -> Path:
+    """One ``python -m pi2jax.train`` run of ``seeds`` learners; its directory."""
+    from pi2jax import train as train_cli
+
+    run = out / task / training
+    args = ["--task", task, "--seed", "0", "--seeds", str(seeds), "--no-plots", "--out", str(run),
+            "--overwrite"]
+    if training == "randomised":
+        args += ["--randomize", RANGES[task]]
+    if train_cli.main(args) != 0:
+        raise SystemExit(f"run failed: python -m pi2jax.train {' '.join(args)}")
+    return run
+
+
+def seed_dirs(run: Path, seeds: int) -> list[Path]:
+    return [run] if seeds == 1 else [run / f"seed_{s}" for s in range(seeds)]
+
+
+def last_row(history: Path) -> dict:
+    with open(history) as f:
+        rows = list(csv.DictReader(f))
+    return {k: float(v) for k, v in rows[-1].items()}
+
+
+def perturbations(task) -> list:
+    """The robustness command's perturbations without its sensor noise."""
+    from pi2jax import robustness
+
+    every = robustness.default_perturbations(task.info.joint_names, trials=1, dt=task.spec.dmp.dt,
+                                             task=task)
+    return [p for p in every if not p.noisy]
+
+
+def evaluate_policies(task, run: Path, seeds: int) -> list[dict]:
+    """Each seed's final cost, gain cost, summary and robustness rows."""
+    from benchmarks.reproduction import policy_arrays
+    from pi2jax import robustness
+
+    chosen = perturbations(task)
+    out = []
+    for d in seed_dirs(run, seeds):
+        summary = json.loads((d / "summary.json").read_text())
+        row = last_row(d / "history.csv")
+        rows = robustness.evaluate(task, policy_arrays(d / "policy.npz"), chosen, trials=1)
+        out.append({"dir": str(d), "cost_final": summary["cost_final"],
+                    "cost_gain": row.get("cost_gain"), "success": summary.get("success"),
+                    "updates_s": summary.get("updates_s"),
+                    "robustness": [{"name": r["name"], "params": r["params"],
+                                    "success": r["success"][0], "cost": r["costs"][0]} for r in rows]})
+    return out
+
+
+def time_per_update(task_name: str) -> dict:
+    """ms per update of the compiled iteration, nominal and randomised, measured in turn."""
+    import jax
+
+    from pi2jax.base import error_spec
+    from pi2jax.learner import iteration as it
+    from pi2jax.learner import randomization
+    from pi2jax.tasks import make_task
+
+    nominal = make_task(task_name)
+    tasks = {"nominal": nominal,
+             "randomised": randomization.randomized(nominal, **error_spec.parse(RANGES[task_name]))}
+    steps = {k: it.CompiledIteration(t) for k, t in tasks.items()}
+    states = {k: it.init(t) for k, t in tasks.items()}
+    times = {k: [] for k in tasks}
+    key = jax.random.PRNGKey(0)
+    for _ in range(ROUNDS):
+        for k, step in steps.items():
+            state = states[k]
+            jax.block_until_ready(step(state, key))
+            t0 = time.perf_counter()
+            for i in range(CALLS):
+                state, _ = step(state, jax.random.fold_in(key, i))
+            jax.block_until_ready(state)
+            times[k].append(1000 * (time.perf_counter() - t0) / CALLS)
+    ms = {k: float(np.median(v)) for k, v in times.items()}
+    return {"ms_per_update": ms, "rounds_ms": times, "ratio": ms["randomised"] / ms["nominal"],
+            "compile_s": {k: s.compile_s for k, s in steps.items()}}
+
+
+def run_task(task_name: str, seeds: int, out: Path) -> dict:
+    from pi2jax.tasks import make_task
+
+    task = make_task(task_name)
+    result = {"ranges": RANGES[task_name], "seeds": seeds}
+    for training in TRAININGS:
+        t0 = time.perf_counter()
+        run = train(task_name, training, seeds, out)
+        train_s = time.perf_counter() - t0
+        policies = evaluate_policies(task, run, seeds)
+        result[training] = {"train_wall_s": train_s, "policies": policies}
+        print(f"{task_name} {training}: trained and replayed in {time.perf_counter() - t0:.0f} s",
+              file=sys.stderr, flush=True)
+    result["timing"] = time_per_update(task_name)
+    return result
+
+
+def _median(xs) -> float:
+    xs = [x for x in xs if x is not None]
+    return float(np.median(xs)) if xs else float("nan")
+
+
+def succeeding(result: dict, training: str) -> dict:
+    """{perturbation name: policies that succeed} of one training."""
+    policies = result[training]["policies"]
+    names = [r["name"] for r in policies[0]["robustness"]]
+    return {n: sum(p["robustness"][i]["success"] > 0.5 for p in policies) for i, n in enumerate(names)}
+
+
+def tables(results: dict) -> str:
+    lines = []
+    for task, r in results["tasks"].items():
+        n = r["seeds"]
+        nom, ran = succeeding(r, "nominal"), succeeding(r, "randomised")
+        t = r["timing"]["ms_per_update"]
+        lines += [f"### {task}", "", f"Randomised with `--randomize {r['ranges']}`.", "",
+                  "| | nominal training | randomised training |", "| --- | ---: | ---: |"]
+        for training_key, label, fmt in (("cost_final", "nominal cost, median", ".4g"),
+                                         ("cost_gain", "gain cost, median", ".4g")):
+            a, b = (_median(p[training_key] for p in r[k]["policies"]) for k in TRAININGS)
+            lines.append(f"| {label} | {a:{fmt}} | {b:{fmt}} |")
+        lines.append(f"| time per update [ms], one learner, side by side | {t['nominal']:.1f} | "
+                     f"{t['randomised']:.1f} ({r['timing']['ratio']:.2f}x) |")
+        for name in nom:
+            lines.append(f"| {name}: policies that succeed | {nom[name]}/{n} | {ran[name]}/{n} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def kind_of(params: dict) -> tuple[str, float] | None:
+    """(panel, x) of a robustness row for the figure: the model error's kind and value, or the
+    all-joint gain error; None for the others (shifts, one joint's gain)."""
+    if params.get("error_kind"):
+        return params["error_kind"], float(params["error_value"])
+    if params.get("gain_factor", 1.0) != 1.0 and params.get("gain_joint") is None:
+        return "gains (all joints)", params["gain_factor"] - 1.0
+    return None
+
+
+def figures(results: dict, directory: Path) -> list[Path]:
+    from pi2jax.figures import plots
+
+    written = []
+    for task, r in results["tasks"].items():
+        rows0 = r["nominal"]["policies"][0]["robustness"]
+        share = {k: np.array(list(succeeding(r, k).values())) / r["seeds"] for k in TRAININGS}
+        panels = {}
+        for i, row in enumerate(rows0):
+            where = kind_of(row["params"])
+            if where is None:
+                continue
+            kind, x = where
+            panel = panels.setdefault(kind, {"x": [0.0], "series": {k: [share[k][0]] for k in TRAININGS}})
+            panel["x"].append(x)
+            for k in TRAININGS:
+                panel["series"][k].append(share[k][i])
+        entries = [{"name": kind, "xlabel": "delay [control steps]" if kind == "delay" else
+                    "relative error", **p} for kind, p in panels.items()]
+        path = directory / f"randomized-{task}.png"
+        plots.success_against_error(entries, path, title=f"{task}: nominal against randomised training")
+        written.append(path)
+    return written
+
+
+def write(results: dict, directory: Path) -> None:
+    from pi2jax.robustness import jsonable
+
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "randomized.json").write_text(json.dumps(jsonable(results), indent=1) + "\n")
+    m = results["machine"]
+    head = (f"`{results['command']}`: {m['cpu']}, {m['cores']} cores; jax {m['jax']}, "
+            f"mujoco {m['mujoco']}; {m['wall_s']:.0f} s\n\n")
+    (directory / "randomized.md").write_text(head + tables(results))
+    figures(results, directory)
+
+
+def main(argv=None) -> int:
+    from pi2jax import cli
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks.randomized", description=__doc__.splitlines()[0])
+    p.add_argument("--tasks", nargs="+", default=list(RANGES), choices=list(RANGES))
+    p.add_argument("--seeds", type=cli.bounded_int(2, 64), default=10)
+    p.add_argument("--out", type=Path, default=Path("runs/randomized"), help="the training runs")
+    p.add_argument("--results", type=Path, default=RESULTS, help="where the JSON, tables and figures go")
+    p.add_argument("--report", type=Path, default=None, metavar="JSON",
+                   help="write the tables and figures again from a result file")
+    args = p.parse_args(argv)
+    if args.report is not None:
+        results = json.loads(args.report.read_text())
+        write(results, args.report.parent)
+        print(tables(results))
+        return 0
+    cli.setup_cpu()
+    from benchmarks.throughput import machine
+
+    start = time.perf_counter()
+    command = "python -m benchmarks.randomized" + (f" {' '.join(argv)}" if argv else "")
+    results = {"command": command, "machine": machine(), "tasks": {}}
+    for task in args.tasks:
+        results["tasks"][task] = run_task(task, args.seeds, args.out)
+    results["machine"]["wall_s"] = round(time.perf_counter() - start, 1)
+    write(results, args.results)
+    print(tables(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,69 @@
+"""The text of a randomisation, ``"mass=0.2,torque=0.1,delay=2"``: what ``--randomize`` takes and
+a run's config records. The standard library only, so a command line checks it before JAX starts.
+
+The kinds and what they mean: :mod:`pi2jax.physics.model_errors`.
+"""
+
+from __future__ import annotations
+
+import math
+
+KINDS = ("mass", "joint_damping", "joint_friction", "object_damping", "object_friction",
+         "object_stiffness", "torque", "gravity", "delay")
+MAX_DELAY = 50  # control steps: the largest delay buffer a task may ask for
+NONE = "none"
+
+
+def check(kind: str, value) -> float:
+    """``value`` of ``kind`` as a float; ValueError (one line) for an unknown kind, a relative
+    half-width outside [0, 1) or a delay that is not a whole number of steps from 0 to MAX_DELAY."""
+    if kind not in KINDS:
+        raise ValueError(f"randomize: no model error {kind!r}; the kinds: {', '.join(KINDS)}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"randomize: {kind} must be a number, got {value!r}") from None
+    if kind == "delay":
+        if not (math.isfinite(x) and x == int(x) and 0 <= x <= MAX_DELAY):
+            raise ValueError(f"randomize: delay must be a whole number of control steps from 0 to "
+                             f"{MAX_DELAY}, got {value!r}")
+    elif not (math.isfinite(x) and 0 <= x < 1):
+        raise ValueError(f"randomize: {kind} is a relative half-width and must be in [0, 1), "
+                         f"got {value!r}")
+    return x
+
+
+def parse(text: str) -> dict:
+    """``"mass=0.2,torque=0.1,delay=2"`` as {kind: float} (checked by :func:`check`); ``""`` or
+    ``"none"`` as {}. ValueError (one line) for a malformed item or a kind given twice."""
+    if not isinstance(text, str):
+        raise ValueError(f"randomize must be text such as 'mass=0.2,delay=2', got {text!r}")
+    text = text.strip()
+    if text in ("", NONE):
+        return {}
+    out = {}
+    for item in text.split(","):
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"randomize: {item.strip()!r} is not KIND=VALUE (e.g. mass=0.2,delay=2)")
+        if name in out:
+            raise ValueError(f"randomize: {name} is given twice")
+        out[name] = check(name, value.strip())
+    return out
+
+
+def text(values: dict) -> str:
+    """The canonical text of {kind: value}: the kinds in :data:`KINDS` order, zeros left out,
+    "none" for none. What a run's config records and a resume compares."""
+    items = [(k, check(k, values[k])) for k in KINDS if k in values and float(values[k])]
+    for k in values:
+        check(k, values[k])
+    if not items:
+        return NONE
+    return ",".join(f"{k}={int(v)}" if k == "delay" else f"{k}={v!r}" for k, v in items)
+
+
+def canonical(spec: str) -> str:
+    """The canonical text of a randomisation's text (ValueError, one line, if it is not one)."""
+    return text(parse(spec))

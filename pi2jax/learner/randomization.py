@@ -1,0 +1,64 @@
+"""Randomised roll-outs: learning against many models at once.
+
+    task = randomization.randomized(task, mass=0.2, torque=0.1, delay=2)
+    task = randomization.randomized(task, **randomization.parse("mass=0.2,torque=0.1,delay=2"))
+
+Each noisy roll-out of a randomised task draws its own model and actuator errors from the update's
+key (:func:`pi2jax.learner.iteration.rollout_errors`); the evaluation roll-out stays nominal. The
+half-widths are tunable arrays (``task.hyper.randomize``): another value, through
+``task.with_hyper(randomize=...)``, runs the same compiled iteration. Only the longest delay is
+static (``task.spec.wiring.max_delay``, the size of the roll-out's torque buffer). What each kind
+means: :mod:`pi2jax.physics.model_errors`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pi2jax.base import error_spec
+from pi2jax.base.error_spec import KINDS, MAX_DELAY
+from pi2jax.learner.task import Task, replaced_hyper
+from pi2jax.physics.model_errors import Ranges
+
+
+def randomized(task: Task, **half_widths) -> Task:
+    """``task`` with each noisy roll-out drawing its model errors from ``half_widths`` ({kind:
+    value}, kinds of :class:`pi2jax.physics.model_errors.Ranges`; the others 0): a relative
+    kind r in [0, 1) gives factors from U(1 - r, 1 + r), ``delay`` a whole number of control steps
+    from 0 to MAX_DELAY. With no half-widths, the nominal task (every roll-out the nominal model).
+    ValueError (one line) for an unknown kind, a value outside its range, a feed-forward error on
+    a task without a feed-forward, or an engine that cannot randomise."""
+    values = {kind: error_spec.check(kind, value) for kind, value in half_widths.items()}
+    wiring = task.spec.wiring
+    gravcomp = np.any(np.asarray(task.model.body_gravcomp) != 0)
+    if values.get("gravity", 0) and wiring.feedforward != "bias" and not gravcomp:
+        raise ValueError(f"task {task.info.name} feeds nothing forward (no gravity compensation, no "
+                         "bias feed-forward): randomize gravity does not apply")
+    if not any(values.values()):
+        hyper = task.hyper._replace(randomize=())
+        return task.replace(spec=task.spec.replace(wiring=wiring.replace_delay(0)), hyper=hyper)
+    spec = task.spec.replace(wiring=wiring.replace_delay(int(values.get("delay", 0))))
+    spec.engine.check_randomized(task.replace(spec=spec))
+    hyper = replaced_hyper(task.hyper._replace(randomize=Ranges.of()), {"randomize": Ranges.of(**values)})
+    return task.replace(spec=spec, hyper=hyper)
+
+
+def half_widths(task: Task) -> dict:
+    """{kind: float} of the task's randomisation, the kinds that are not 0 ({}: nominal)."""
+    ranges = task.hyper.randomize
+    if not isinstance(ranges, Ranges):
+        return {}
+    return {k: float(np.asarray(v)) for k, v in ranges._asdict().items() if float(np.asarray(v))}
+
+
+def parse(text: str) -> dict:
+    """``"mass=0.2,torque=0.1,delay=2"`` as {kind: float} (:func:`pi2jax.base.error_spec.parse`)."""
+    return error_spec.parse(text)
+
+
+def spec_text(values: dict) -> str:
+    """The canonical text of {kind: value} (:func:`pi2jax.base.error_spec.text`)."""
+    return error_spec.text(values)
+
+
+__all__ = ["KINDS", "MAX_DELAY", "half_widths", "parse", "randomized", "spec_text"]
