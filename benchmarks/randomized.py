@@ -4,15 +4,17 @@
                                     [--results benchmarks/results/randomized]
     python -m benchmarks.randomized --report benchmarks/results/randomized/randomized.json
 
-Per task, two training runs of the task's defaults, each one ``python -m pi2jax.train --seeds S``
+Per task, three training runs of the task's defaults, each one ``python -m pi2jax.train --seeds S``
 run (the learners vmapped in one compiled function, seeds 0..S-1): nominal, and randomised with
-the task's RANGES (``--randomize``; fixed before the runs, the same for every seed). Every
+the task's RANGES (``--randomize``; fixed before the runs, the same for every seed), each noisy
+roll-out drawing its own errors ("per roll-out") or the K of an update sharing one draw ("per
+update", ``per=update``). Every
 policy is then replayed in MuJoCo's C engine under the robustness command's perturbations, noise
 left out (``pi2jax.robustness.default_perturbations``: time shifts, gain errors, and each model
 error that reaches the task's model alone, of both signs, at two or three magnitudes), and scored
 by the task's success measure. The time per update of both is measured side by side in one
-process: each task's compiled iteration (one learner, the task's K), nominal and randomised, called
-in turn, ROUNDS rounds of CALLS calls, the median per call.
+process: each task's compiled iteration (one learner, the task's K), nominal and randomised per
+roll-out, called in turn, ROUNDS rounds of CALLS calls, the median per call.
 
 Writes RESULTS/randomized.json (per policy and perturbation), randomized.md (the tables) and
 randomized-<task>.png (success against each error's magnitude, nominal against randomised).
@@ -35,7 +37,8 @@ RANGES = {  # what each task's randomised run draws (pi2jax.train --randomize)
     "phantom_switch": "mass=0.2,object_damping=0.3,object_friction=0.3,object_stiffness=0.3,torque=0.15",
     "cbi_door": "mass=0.2,joint_damping=0.5,object_damping=0.3,object_friction=0.35,torque=0.1",
 }
-TRAININGS = ("nominal", "randomised")
+TRAININGS = ("nominal", "per roll-out", "per update")
+DRAW = {"per roll-out": "", "per update": ",per=update"}  # what --randomize adds to RANGES
 ROUNDS, CALLS = 5, 10
 RESULTS = Path(__file__).resolve().parent / "results" / "randomized"
 
@@ -44,11 +47,11 @@ def train(task: str, training: str, seeds: int, out: Path) -> Path:
     """One ``python -m pi2jax.train`` run of ``seeds`` learners; its directory."""
     from pi2jax import train as train_cli
 
-    run = out / task / training
+    run = out / task / training.replace(" ", "-")
     args = ["--task", task, "--seed", "0", "--seeds", str(seeds), "--no-plots", "--out", str(run),
             "--overwrite"]
-    if training == "randomised":
-        args += ["--randomize", RANGES[task]]
+    if training in DRAW:
+        args += ["--randomize", RANGES[task] + DRAW[training]]
     if train_cli.main(args) != 0:
         raise SystemExit(f"run failed: python -m pi2jax.train {' '.join(args)}")
     return run
@@ -155,18 +158,21 @@ def tables(results: dict) -> str:
     lines = []
     for task, r in results["tasks"].items():
         n = r["seeds"]
-        nom, ran = succeeding(r, "nominal"), succeeding(r, "randomised")
         t = r["timing"]["ms_per_update"]
-        lines += [f"### {task}", "", f"Randomised with `--randomize {r['ranges']}`.", "",
-                  "| | nominal training | randomised training |", "| --- | ---: | ---: |"]
-        for training_key, label, fmt in (("cost_final", "nominal cost, median", ".4g"),
-                                         ("cost_gain", "gain cost, median", ".4g")):
-            a, b = (_median(p[training_key] for p in r[k]["policies"]) for k in TRAININGS)
-            lines.append(f"| {label} | {a:{fmt}} | {b:{fmt}} |")
+        counts = [succeeding(r, k) for k in TRAININGS]
+        lines += [f"### {task}", "", f"Randomised with `--randomize {r['ranges']}` (per roll-out) "
+                  f"and `--randomize {r['ranges']},per=update` (per update).", "",
+                  "| | nominal training | randomised, per roll-out | randomised, per update |",
+                  "| --- | ---: | ---: | ---: |"]
+        for training_key, label in (("cost_final", "nominal cost, median"),
+                                    ("cost_gain", "gain cost, median")):
+            cells = [f"{_median(p[training_key] for p in r[k]['policies']):.4g}" for k in TRAININGS]
+            lines.append(f"| {label} | {' | '.join(cells)} |")
         lines.append(f"| time per update [ms], one learner, side by side | {t['nominal']:.1f} | "
-                     f"{t['randomised']:.1f} ({r['timing']['ratio']:.2f}x) |")
-        for name in nom:
-            lines.append(f"| {name}: policies that succeed | {nom[name]}/{n} | {ran[name]}/{n} |")
+                     f"{t['randomised']:.1f} ({r['timing']['ratio']:.2f}x) | |")
+        for name in counts[0]:
+            cells = [f"{c[name]}/{n}" for c in counts]
+            lines.append(f"| {name}: policies that succeed | {' | '.join(cells)} |")
         lines.append("")
     return "\n".join(lines)
 

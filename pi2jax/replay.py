@@ -226,13 +226,34 @@ def main(argv=None) -> int:
         print("  ".join(f"{k} {v:.4g}" for k, v in summary.items()))
     if renderer is not None:
         print(f"wrote {args.render} ({len(rec['frames'])} frames, {FPS} frames/s)")
-    mjx_summary = args.policy.parent / "summary.json"
-    if mjx_summary.is_file():
-        mjx = json.loads(mjx_summary.read_text())
-        mjx_cost = mjx.get("cost_final")
-        if mjx_cost:
-            print(f"MJX evaluation cost (summary.json) {mjx_cost:.6g}; replay differs by {100 * (cost - mjx_cost) / mjx_cost:+.2f} %")
+    mjx_cost, why = _summary_cost(args.policy.parent / "summary.json")
+    if mjx_cost:
+        print(f"MJX evaluation cost (summary.json) {mjx_cost:.6g}; replay differs by {100 * (cost - mjx_cost) / mjx_cost:+.2f} %")
+    elif why:
+        print(f"{PROG}: warning: {why}; no comparison with MJX", file=sys.stderr)
     return 0
+
+
+def _summary_cost(path) -> tuple[float | None, str]:
+    """The final MJX cost of the run's ``summary.json`` beside the policy, or (None, why not: "" when
+    there is no such file). An optional side file: a malformed one is a warning, never an error."""
+    from pi2jax.files import safe_paths
+
+    if not os.path.lexists(path):
+        return None, ""
+    try:
+        safe_paths.check_readable(path, 16 * safe_paths.MiB, "summary")
+        data = json.loads(Path(path).read_text())
+    except json.JSONDecodeError:
+        return None, f"{path} is not JSON"
+    except ValueError as err:  # not a regular file, or too large
+        return None, str(err)
+    except (OSError, UnicodeDecodeError) as err:
+        return None, f"cannot read {path}: {getattr(err, 'strerror', None) or type(err).__name__}"
+    cost = data.get("cost_final") if isinstance(data, dict) else None
+    if isinstance(cost, bool) or not isinstance(cost, (int, float)) or not np.isfinite(cost):
+        return None, f"{path} has no finite cost_final"
+    return float(cost), ""
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ def _equal(a, b) -> bool:
 
 
 def test_kinds_are_one_list():
-    assert me.Ranges._fields == error_spec.KINDS
+    assert me.Ranges._fields == (*error_spec.KINDS, "shared")
 
 
 def test_zero_ranges_are_the_nominal_task_bit_for_bit(phantom_task):
@@ -58,6 +58,23 @@ def test_draws_are_per_rollout_reproducible_and_nominal_in_the_evaluation(phanto
     np.testing.assert_array_equal(errors.gravity, 1.0)
     lo, hi = 1 - 0.2, 1 + 0.2
     assert np.all((errors.mass >= lo) & (errors.mass <= hi))
+
+
+def test_one_draw_per_update_is_shared_by_the_rollouts(phantom_task):
+    task = rz.randomized(phantom_task, per="update", **ALL_ROBOT)
+    key = jax.random.PRNGKey(7)
+    shared = jax.device_get(it.rollout_errors(task, key, 4))
+    own = jax.device_get(it.rollout_errors(rz.randomized(phantom_task, **ALL_ROBOT), key, 4))
+    for name in ("mass", "damping", "torque", "delay"):
+        x = getattr(shared, name)
+        assert all(np.array_equal(x[0], row) for row in x[1:4]), name  # one draw for all K
+        np.testing.assert_array_equal(x[0], getattr(own, name)[0])  # the per-roll-out run's first
+        np.testing.assert_array_equal(x[4], 1 if name != "delay" else 0)  # the evaluation: nominal
+    other = jax.device_get(it.rollout_errors(task, jax.random.PRNGKey(8), 4))
+    assert not np.array_equal(other.mass[0], shared.mass[0])  # a new draw each update
+    assert rz.half_widths(task)["per"] == "update"
+    assert error_spec.canonical("per=update,mass=0.2") == "mass=0.2,per=update"
+    assert error_spec.canonical("mass=0.2,per=rollout") == "mass=0.2"
 
 
 def test_delays_cover_their_range():
@@ -199,7 +216,8 @@ def test_the_text_of_a_randomisation():
     assert error_spec.canonical("none") == error_spec.canonical("") == "none"
     assert error_spec.canonical("mass=0,torque=0.1") == "torque=0.1"
     for bad, message in [("mass", "is not KIND=VALUE"), ("mass=0.1,mass=0.2", "given twice"),
-                         ("mass=x", "must be a number"), ("speed=1", "no model error 'speed'")]:
+                         ("mass=x", "must be a number"), ("speed=1", "no model error 'speed'"),
+                         ("mass=0.1,per=batch", "per must be one of rollout, update")]:
         with pytest.raises(ValueError, match=message):
             error_spec.parse(bad)
 

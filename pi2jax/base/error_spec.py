@@ -1,7 +1,10 @@
-"""The text of a randomisation, ``"mass=0.2,torque=0.1,delay=2"``: what ``--randomize`` takes and
-a run's config records. The standard library only, so a command line checks it before JAX starts.
+"""The text of a randomisation, ``"mass=0.2,torque=0.1,delay=2,per=update"``: what ``--randomize``
+takes and a run's config records. The standard library only, so a command line checks it before
+JAX starts.
 
-The kinds and what they mean: :mod:`pi2jax.physics.model_errors`.
+The kinds and what they mean: :mod:`pi2jax.physics.model_errors`. ``per``: ``rollout`` (default),
+each noisy roll-out draws its own errors; ``update``, the K noisy roll-outs of an update share one
+draw (common random numbers: they differ by their exploration only), a new one each update.
 """
 
 from __future__ import annotations
@@ -12,11 +15,17 @@ KINDS = ("mass", "joint_damping", "joint_friction", "object_damping", "object_fr
          "object_stiffness", "torque", "gravity", "delay")
 MAX_DELAY = 50  # control steps: the largest delay buffer a task may ask for
 NONE = "none"
+DRAWS = ("rollout", "update")  # per=...: one draw per noisy roll-out, or one per update
 
 
-def check(kind: str, value) -> float:
-    """``value`` of ``kind`` as a float; ValueError (one line) for an unknown kind, a relative
-    half-width outside [0, 1) or a delay that is not a whole number of steps from 0 to MAX_DELAY."""
+def check(kind: str, value):
+    """``value`` of ``kind`` as a float (``per``: one of DRAWS); ValueError (one line) for an
+    unknown kind, a relative half-width outside [0, 1) or a delay that is not a whole number of
+    steps from 0 to MAX_DELAY."""
+    if kind == "per":
+        if value not in DRAWS:
+            raise ValueError(f"randomize: per must be one of {', '.join(DRAWS)}, got {value!r}")
+        return value
     if kind not in KINDS:
         raise ValueError(f"randomize: no model error {kind!r}; the kinds: {', '.join(KINDS)}")
     try:
@@ -54,14 +63,16 @@ def parse(text: str) -> dict:
 
 
 def text(values: dict) -> str:
-    """The canonical text of {kind: value}: the kinds in :data:`KINDS` order, zeros left out,
-    "none" for none. What a run's config records and a resume compares."""
-    items = [(k, check(k, values[k])) for k in KINDS if k in values and float(values[k])]
+    """The canonical text of {kind: value}: the kinds in :data:`KINDS` order, zeros left out, then
+    ``per=update`` where so; "none" for no error. What a run's config records and a resume
+    compares."""
     for k in values:
         check(k, values[k])
+    items = [(k, float(values[k])) for k in KINDS if k in values and float(values[k])]
     if not items:
         return NONE
-    return ",".join(f"{k}={int(v)}" if k == "delay" else f"{k}={v!r}" for k, v in items)
+    per = [f"per={values['per']}"] if values.get("per", DRAWS[0]) != DRAWS[0] else []
+    return ",".join([*(f"{k}={int(v)}" if k == "delay" else f"{k}={v!r}" for k, v in items), *per])
 
 
 def canonical(spec: str) -> str:

@@ -19,6 +19,7 @@ reading any data, reads with ``allow_pickle=False``, and refuses non-finite para
 from __future__ import annotations
 
 import json
+import os
 import re
 import zipfile
 from pathlib import Path
@@ -27,7 +28,7 @@ import jax
 import numpy as np
 
 from pi2jax.base.tree_paths import path_parts
-from pi2jax.files import npy_entries, rundir
+from pi2jax.files import npy_entries, rundir, safe_paths
 
 FILE = "checkpoint.npz"
 FORMAT = 3  # meta "format"; a checkpoint without one is of the first format (its meta holds "rows")
@@ -37,6 +38,7 @@ SNAPSHOT_FIELDS = ("q", "q_d", "kp", "sites", "qpos")
 REQUIRED_SNAPSHOT_FIELDS = ("q", "q_d", "kp", "sites")  # checkpoints before "qpos" lack it
 MAX_META_BYTES = 64 << 20  # the JSON meta (a checkpoint of the first format holds every history row)
 MAX_MEMBER_BYTES = 1 << 30  # any other member whose shape the caller did not give
+MAX_BYTES = 8 * safe_paths.GiB  # a whole checkpoint file
 _NAME = re.compile(r"^[A-Za-z0-9_]+\.npy$")
 
 
@@ -125,8 +127,9 @@ class _Archive:
 
 def _open(directory) -> _Archive:
     path = Path(directory) / FILE
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise ValueError(f"{directory} holds no checkpoint ({FILE})")
+    safe_paths.check_readable(path, MAX_BYTES)  # no device, FIFO or directory: nothing opened
     try:
         return _Archive(path)
     except ValueError:

@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pi2jax.files import npy_entries
+from pi2jax.files import npy_entries, safe_paths
 
 REQUIRED = ("task", "joint_names", "dt", "q_d", "qd_d", "kp", "kd", "model_sha256")
 # The loader's limits.
 MAX_ELEMENTS = 2**24  # N * D at most, without a task to say what N and D are (128 MiB in float64)
+MAX_BYTES = 2 * safe_paths.GiB  # a policy file: its arrays are at most about 1.2 GiB
 MAX_BASIS = 4096  # basis functions of a group at most
 MAX_CHARS = 1024  # characters of a text member at most
 # The members the loader knows: {name: (kind, shape)}, kind "f" floating point or "U" text, shape in
@@ -158,6 +159,7 @@ def load(path, shape: tuple[int, int] | None = None, *, for_task: str = "", name
     and checked: finite (q_sim may hold NaN), dt > 0, gains >= 0. for_task: the task ``shape`` is
     from, for the message; names: read only these members (default: all). Raises ValueError (one
     line) when the file cannot be read or is not a pi2jax policy."""
+    safe_paths.check_readable(path, MAX_BYTES)  # no device, FIFO or directory: nothing opened
     try:
         with zipfile.ZipFile(path) as zf:
             members = checked_headers(zf, path)

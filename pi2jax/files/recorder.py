@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pi2jax.files import checkpoint, rundir
+from pi2jax.files import checkpoint, rundir, safe_paths
 
 
 def row(update, rollouts, cost, components, n_failed, skipped, wall) -> dict:
@@ -84,6 +84,9 @@ def read_history(path, n_rows: int, n_rollouts: int) -> tuple[list[dict], int, l
     path = Path(path)
     if n_rows == 0:
         return [], 0, None
+    if not os.path.lexists(path):
+        raise _history_error(path, n_rows, "is missing")
+    safe_paths.check_readable(path, MAX_HISTORY_BYTES)  # no device, FIFO or directory
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -115,6 +118,9 @@ def read_history(path, n_rows: int, n_rollouts: int) -> tuple[list[dict], int, l
     return rows, sum(len(line) + 1 for line in lines[:n_rows + 1]), header
 
 
+MAX_HISTORY_BYTES = 256 * safe_paths.MiB  # a history.csv: about 1 kB a row
+
+
 class _History:
     """A learner's history.csv, appended a row at a time from byte ``end`` on. An existing file is
     opened at once (so that one that cannot be written is found before compiling) and cut at
@@ -129,7 +135,7 @@ class _History:
 
     def _open(self) -> None:
         try:
-            self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            self.fd = safe_paths.open_for_writing(self.path, os.O_WRONLY | os.O_CREAT)
         except OSError as err:
             raise OSError(err.errno, err.strerror, str(self.path)) from None
 

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from pi2jax.base.writable import check_writable  # noqa: F401  a run directory's check
+from pi2jax.files.safe_paths import open_for_writing
 
 LOCK = ".lock"
 READ_ONLY = (errno.EACCES, errno.EPERM, errno.EROFS)
@@ -47,8 +48,10 @@ def _same_file(fd: int, path: Path) -> bool:
 class Lock:
     """The exclusive lock of ``directory`` (``directory/.lock``); a context manager.
 
-    :meth:`acquire` raises :class:`Busy` when another process holds it, and OSError when the
-    directory cannot be created or the lock file cannot be opened (a read-only directory). The lock
+    :meth:`acquire` raises :class:`Busy` when another process holds it, ValueError (one line) when
+    a symbolic link or a special file stands in the lock file's place (it is never written
+    through), and OSError when the directory cannot be created or the lock file cannot be opened
+    (a read-only directory). The lock
     file holds the owner's process id, for the message of a refused process; it is never removed.
     """
 
@@ -70,7 +73,7 @@ class Lock:
                 self.directory.mkdir(parents=True, exist_ok=True)
                 self._made = True
             try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+                fd = open_for_writing(self.path, os.O_RDWR | os.O_CREAT)  # no link, no device
             except FileNotFoundError:
                 if self.create:  # the directory was moved away just now: make it again
                     continue

@@ -117,8 +117,9 @@ ERRORS_STREAM = 0x6D6F64  # folded into an update's key for its roll-outs' model
 
 def rollout_errors(task: Task, key: jax.Array, n_new: int) -> model_errors.ModelErrors | None:
     """The model errors of an update's batch: the K noisy roll-outs' own, drawn from ``key``
-    (folded with ERRORS_STREAM, so the exploration noise is the one a nominal run draws), and the
-    nominal model for row K + 1, the evaluation. Leaves (K + 1, ...). None for a task that is not
+    (folded with ERRORS_STREAM, so the exploration noise is the one a nominal run draws), or one
+    draw for all K where ``task.hyper.randomize.shared`` (per=update), and the nominal model for
+    row K + 1, the evaluation. Leaves (K + 1, ...). None for a task that is not
     randomised (``task.hyper.randomize == ()``)."""
     ranges = task.hyper.randomize
     if not isinstance(ranges, model_errors.Ranges):
@@ -127,6 +128,8 @@ def rollout_errors(task: Task, key: jax.Array, n_new: int) -> model_errors.Model
     layout = model_errors.Layout.of(task.model, wiring)
     keys = jax.random.split(jax.random.fold_in(key, ERRORS_STREAM), n_new)
     drawn = jax.vmap(lambda k: model_errors.draw(k, ranges, layout, wiring.max_delay))(keys)
+    drawn = jax.tree.map(lambda x: jnp.where(ranges.shared > 0, jnp.broadcast_to(x[:1], x.shape), x),
+                         drawn)  # per=update: the first draw for all K (common random numbers)
     return jax.tree.map(lambda a, b: jnp.concatenate([a, b.astype(a.dtype)[None]]), drawn,
                         model_errors.nominal(layout))
 

@@ -21,14 +21,18 @@ from pi2jax.learner.task import Task, replaced_hyper
 from pi2jax.physics.model_errors import Ranges
 
 
-def randomized(task: Task, **half_widths) -> Task:
+def randomized(task: Task, per: str = "rollout", **half_widths) -> Task:
     """``task`` with each noisy roll-out drawing its model errors from ``half_widths`` ({kind:
     value}, kinds of :class:`pi2jax.physics.model_errors.Ranges`; the others 0): a relative
     kind r in [0, 1) gives factors from U(1 - r, 1 + r), ``delay`` a whole number of control steps
-    from 0 to MAX_DELAY. With no half-widths, the nominal task (every roll-out the nominal model).
+    from 0 to MAX_DELAY. per: "rollout", each noisy roll-out draws its own errors, or "update",
+    the K noisy roll-outs of an update share one draw (they then differ by their exploration
+    alone; a new draw each update). With no half-widths, the nominal task (every roll-out the
+    nominal model).
     ValueError (one line) for an unknown kind, a value outside its range, a feed-forward error on
     a task without a feed-forward, or an engine that cannot randomise."""
     values = {kind: error_spec.check(kind, value) for kind, value in half_widths.items()}
+    error_spec.check("per", per)
     wiring = task.spec.wiring
     gravcomp = np.any(np.asarray(task.model.body_gravcomp) != 0)
     if values.get("gravity", 0) and wiring.feedforward != "bias" and not gravcomp:
@@ -39,16 +43,19 @@ def randomized(task: Task, **half_widths) -> Task:
         return task.replace(spec=task.spec.replace(wiring=wiring.replace_delay(0)), hyper=hyper)
     spec = task.spec.replace(wiring=wiring.replace_delay(int(values.get("delay", 0))))
     spec.engine.check_randomized(task.replace(spec=spec))
-    hyper = replaced_hyper(task.hyper._replace(randomize=Ranges.of()), {"randomize": Ranges.of(**values)})
+    ranges = Ranges.of(**values, shared=float(per == "update"))
+    hyper = replaced_hyper(task.hyper._replace(randomize=Ranges.of()), {"randomize": ranges})
     return task.replace(spec=spec, hyper=hyper)
 
 
 def half_widths(task: Task) -> dict:
-    """{kind: float} of the task's randomisation, the kinds that are not 0 ({}: nominal)."""
+    """{kind: float} of the task's randomisation, the kinds that are not 0, and "per" where it is
+    "update" ({}: nominal): what :func:`randomized` takes."""
     ranges = task.hyper.randomize
     if not isinstance(ranges, Ranges):
         return {}
-    return {k: float(np.asarray(v)) for k, v in ranges._asdict().items() if float(np.asarray(v))}
+    out = {k: float(np.asarray(getattr(ranges, k))) for k in KINDS if float(np.asarray(getattr(ranges, k)))}
+    return out | ({"per": "update"} if float(np.asarray(ranges.shared)) else {})
 
 
 def parse(text: str) -> dict:

@@ -251,6 +251,10 @@ def hyper_problem(hyper: Hyper) -> str:
         v = values(v)
         if v is None:
             continue
+        if kind == "shared":
+            if not (v.shape == () and v in (0.0, 1.0)):
+                return f"hyper.randomize.shared must be 0 or 1, got {v}"
+            continue
         top = np.inf if kind == "delay" else 1.0
         if not (v.shape == () and np.isfinite(v) and 0 <= v < top):
             rule = "finite and >= 0 (control steps)" if kind == "delay" else "in [0, 1)"

@@ -62,7 +62,8 @@ class Ranges(NamedTuple):
     object_friction, object_stiffness: the other joints (the lever's, the door's hinge);
     torque: each controlled joint's actuator; gravity: the feed-forward (one factor).
     delay: a delay of 0 to floor(delay) control steps, uniformly (at most ``Wiring.max_delay``,
-    the roll-out's static buffer)."""
+    the roll-out's static buffer). shared: 1 where the K noisy roll-outs of an update share one
+    draw (:func:`pi2jax.learner.iteration.rollout_errors`), 0 where each draws its own."""
 
     mass: jax.Array
     joint_damping: jax.Array
@@ -73,10 +74,11 @@ class Ranges(NamedTuple):
     torque: jax.Array
     gravity: jax.Array
     delay: jax.Array
+    shared: jax.Array
 
     @classmethod
     def of(cls, **half_widths) -> Ranges:
-        """Ranges from {kind: value}, zero for every kind not given (no check: see
+        """Ranges from {kind: value}, zero for every kind not given, and ``shared`` (no check: see
         :func:`pi2jax.learner.randomization.randomized`)."""
         unknown = sorted(set(half_widths) - set(cls._fields))
         if unknown:

@@ -1,0 +1,105 @@
+"""What stands in a file's place cannot hurt a run: links and special files are refused in one
+line, never written through, never read without end; an optional side file that is malformed is a
+warning."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pi2jax.files import rundir, safe_paths
+
+ROOT = Path(__file__).resolve().parent.parent
+POLICY = ROOT / "docs" / "phantom_viapoint" / "policy.npz"
+
+
+def command(module, *args, cwd=None):
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True,
+                          env=env, timeout=300, cwd=cwd)
+
+
+def one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_the_lock_is_never_written_through_a_link_or_a_special_file(tmp_path):
+    victim = tmp_path / "victim.npz"
+    victim.write_bytes(b"precious")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / ".lock").symlink_to(victim)
+    with pytest.raises(ValueError, match="is a symbolic link"):
+        rundir.Lock(run).acquire()
+    assert victim.read_bytes() == b"precious"
+    (run / ".lock").unlink()
+    (run / ".lock").symlink_to(tmp_path / "nowhere")  # a dangling link: its target is not made
+    with pytest.raises(ValueError, match="is a symbolic link"):
+        rundir.Lock(run).acquire()
+    assert not (tmp_path / "nowhere").exists()
+    (run / ".lock").unlink()
+    os.mkfifo(run / ".lock")
+    with pytest.raises(ValueError, match="is a FIFO"):
+        rundir.Lock(run).acquire()
+
+
+def test_special_files_are_not_readable_inputs(tmp_path):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    cases = [(fifo, "it is a FIFO"), (Path("/dev/zero"), "it is a character device"),
+             (tmp_path, "it is a directory"), (tmp_path / "missing", "no such file")]
+    for path, message in cases:
+        with pytest.raises(ValueError, match=message):
+            safe_paths.check_readable(path, safe_paths.MiB)
+    big = tmp_path / "big"
+    big.write_bytes(b"0" * 2048)
+    with pytest.raises(ValueError, match="more than"):
+        safe_paths.check_readable(big, 1024)
+    link = tmp_path / "link"
+    link.symlink_to(big)
+    assert safe_paths.check_readable(link, 4096) == 2048  # a link to a regular file is that file
+
+
+@pytest.mark.parametrize("module", ["pi2jax.replay", "pi2jax.robustness"])
+def test_a_special_policy_is_one_line_and_exit_2_without_blocking(tmp_path, module):
+    fifo = tmp_path / "policy.npz"
+    os.mkfifo(fifo)
+    for policy, kind in [(fifo, "FIFO"), ("/dev/zero", "character device"), (tmp_path, "directory")]:
+        out = ["--out", str(tmp_path / "r.json")] if module == "pi2jax.robustness" else []
+        run = command(module, "--policy", str(policy), *out)
+        assert run.returncode == 2 and f"it is a {kind}, not a regular file" in one_line(run.stderr)
+
+
+def test_a_resume_never_appends_to_a_history_through_a_link(tmp_path, capsys):
+    from pi2jax import train
+
+    task = "examples.planar_dwell:make_task"
+    out = tmp_path / "run"
+    assert train.main(["--task", task, "--updates", "2", "--out", str(out), "--no-plots"]) == 0
+    victim = tmp_path / "victim.csv"
+    shutil.copy(out / "history.csv", victim)
+    before = victim.read_bytes()
+    (out / "history.csv").unlink()
+    (out / "history.csv").symlink_to(victim)
+    capsys.readouterr()
+    assert train.main(["--resume", str(out), "--task", task, "--updates", "3", "--no-plots"]) == 2
+    assert "is a symbolic link" in one_line(capsys.readouterr().err)
+    assert victim.read_bytes() == before
+
+
+def test_a_malformed_summary_beside_a_policy_is_a_warning(tmp_path):
+    for text in ("not json", json.dumps({"cost_final": "high"}), json.dumps([1, 2])):
+        d = tmp_path / f"p{len(text)}"
+        d.mkdir()
+        shutil.copy(POLICY, d / "policy.npz")
+        (d / "summary.json").write_text(text)
+        run = command("pi2jax.replay", "--policy", str(d / "policy.npz"))
+        assert run.returncode == 0, run.stderr
+        assert "warning:" in run.stderr and "Traceback" not in run.stderr
+        assert "no comparison with MJX" in run.stderr
