@@ -98,6 +98,49 @@ def setup_cpu(prog: str | None = None) -> None:
         check_environment(prog)
     if not backend_started():
         configure_cpu()  # its one ValueError, a bad JAX_NUM_CPU_DEVICES, check_environment has told
+        problem = backend_problem()
+        if problem is not None:
+            if prog is not None:
+                raise SystemExit(error(prog, problem))
+            raise ValueError(problem)
+
+
+# XLA flags pi2jax sets or documents: others are tried in a child process first, since XLA ends the
+# process (an abort, no exception) on a flag it does not know
+KNOWN_XLA_FLAGS = ("xla_cpu_use_fusion_emitters", "xla_backend_optimization_level",
+                   "xla_force_host_platform_device_count", "xla_cpu_multi_thread_eigen",
+                   "xla_dump_to", "xla_dump_hlo_as_text")
+
+
+def backend_problem() -> str | None:
+    """Why JAX's backend cannot start with this environment's ``JAX_PLATFORMS`` and ``XLA_FLAGS``
+    (one line), or None once it has started. An XLA flag outside KNOWN_XLA_FLAGS is tried in a
+    child process first (about a second), as XLA aborts a process on a flag it does not know."""
+    import os
+    import re
+    import subprocess
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    names = re.findall(r"--([A-Za-z0-9_]+)", flags)
+    if any(n not in KNOWN_XLA_FLAGS for n in names):
+        probe = subprocess.run([sys.executable, "-c", "import jax; jax.devices()"], capture_output=True,
+                               text=True, timeout=300)
+        if probe.returncode != 0:
+            last = [line for line in probe.stderr.strip().splitlines() if line.strip()]
+            why = last[-1].split("] ", 1)[-1] if last else f"exit status {probe.returncode}"
+            return f"JAX cannot start with XLA_FLAGS={flags!r}: {why}"
+    try:
+        import jax
+
+        jax.devices()
+    except Exception as err:  # an unknown or absent platform: RuntimeError, AssertionError, ...
+        text = str(err).strip()
+        why = text.splitlines()[0] if text else type(err).__name__
+        platforms = os.environ.get("JAX_PLATFORMS", "")
+        hint = "; JAX_PLATFORMS names a platform this installation cannot start: unset it or set it " \
+               "to cpu" if platforms else ""
+        return f"JAX cannot start its backend (JAX_PLATFORMS={platforms!r}): {why}{hint}"
+    return None
 
 
 def task_to_build(path, task_ref: str, task_name: str | None = None) -> str:

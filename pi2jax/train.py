@@ -239,7 +239,7 @@ def _build_task(config: RunConfig):
     """The configured task; ValueError (one line) for anything that keeps it from being built."""
     from pi2jax.base import error_spec
     from pi2jax.engines import use_engine
-    from pi2jax.learner import randomization
+    from pi2jax.learner import memory, randomization
     from pi2jax.methods import with_method
     from pi2jax.tasks import accepts, contract, make_task
 
@@ -260,6 +260,7 @@ def _build_task(config: RunConfig):
         task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
     task = task if config.method is None else with_method(task, config.method)
     task = task if config.engine is None else use_engine(task, config.engine)  # None: the task's own
+    memory.check_fits(task, config.seeds)  # before compiling: no out-of-memory error after start-up
     return randomization.randomized(task, **error_spec.parse(config.randomize))
 
 

@@ -103,3 +103,40 @@ def test_a_malformed_summary_beside_a_policy_is_a_warning(tmp_path):
         assert run.returncode == 0, run.stderr
         assert "warning:" in run.stderr and "Traceback" not in run.stderr
         assert "no comparison with MJX" in run.stderr
+
+
+def test_a_summary_is_strict_json():
+    from pi2jax.files import recorder
+
+    assert recorder.strict({"a": float("nan"), "b": [1.0, float("inf")], "c": "x"}) == \
+        {"a": None, "b": [1.0, None], "c": "x"}
+
+
+@pytest.mark.parametrize("env,message", [
+    ({"JAX_PLATFORMS": "cuda"}, "JAX cannot start its backend (JAX_PLATFORMS='cuda')"),
+    ({"XLA_FLAGS": "--bogus_flag"}, "Unknown flag in XLA_FLAGS: --bogus_flag"),
+])
+def test_a_platform_or_xla_flag_jax_refuses_is_one_line_and_leaves_nothing(tmp_path, env, message):
+    out = tmp_path / "run"
+    for args in (["pi2jax.train", "--task", "phantom_viapoint", "--updates", "1", "--no-plots",
+                  "--out", str(out)], ["pi2jax.replay", "--policy", str(POLICY)]):
+        run = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True,
+                             timeout=300, env={**os.environ, "PYTHONWARNINGS": "ignore", **env})
+        assert run.returncode == 2 and message in one_line(run.stderr), run.stderr
+        assert not out.exists()
+
+
+def test_a_run_that_cannot_fit_in_memory_is_refused_before_compiling(tmp_path, capsys):
+    from pi2jax import train
+    from pi2jax.learner import memory
+    from pi2jax.tasks import make_task
+
+    task = make_task("phantom_viapoint")
+    memory.check_fits(task, 1, available=10**9)
+    with pytest.raises(ValueError, match="need about .* more than this machine's 1.0 MB"):
+        memory.check_fits(task, 4, available=10**6)
+    out = tmp_path / "run"
+    assert train.main(["--task", "phantom_viapoint", "--rollouts", "100000000", "--out", str(out),
+                       "--no-plots"]) == 2
+    assert "more than this machine's" in one_line(capsys.readouterr().err)
+    assert not out.exists()

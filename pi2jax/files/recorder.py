@@ -200,8 +200,19 @@ def seeds_summary(seeds, summaries) -> dict:
     return out
 
 
+def strict(x):
+    """``x`` with every non-finite float as None: strict JSON, which has no NaN or Infinity."""
+    if isinstance(x, dict):
+        return {k: strict(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [strict(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
 def _write_json(path: Path, summary: dict) -> None:
-    rundir.write_text(path, json.dumps(summary, indent=2) + "\n")
+    rundir.write_text(path, json.dumps(strict(summary), indent=2, allow_nan=False) + "\n")
 
 
 class Recorder:
