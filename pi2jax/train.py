@@ -119,6 +119,7 @@ class _Signals:
         self.received: list[int] = []
         self.exit_at_once, self.then = exit_at_once, ""  # then: what the start-up message adds
         self._raising, self._held, self._previous = True, 0, {}
+        self.cleanup = None  # called before a start-up stop ends the process (the lock's release)
 
     def __enter__(self) -> _Signals:
         if threading.current_thread() is threading.main_thread():  # only there can Python set them
@@ -142,6 +143,9 @@ class _Signals:
 
     def _stop(self, signum: int) -> None:
         if self.exit_at_once:
+            if self.cleanup is not None:  # a new run that wrote nothing leaves no directory or lock
+                with contextlib.suppress(Exception):
+                    self.cleanup()
             os.write(2, (self.start_up_message(signum) + "\n").encode())  # not print: no reentrancy
             os._exit(130)
         raise _Interrupted(signum)
@@ -245,10 +249,7 @@ def _build_task(config: RunConfig):
 
     name = config.task
     given = {k: getattr(config, k) for k in ("n_rollouts", "n_elite")}
-    overrides = {k: v for k, v in given.items() if v is not None}
-    for k, flag in (("n_rollouts", "--rollouts"), ("n_elite", "--elites")):
-        if k in overrides and not accepts(name, k):
-            raise ValueError(f"task {name!r} takes no {k}, so {flag} cannot be set")
+    overrides = {k: v for k, v in given.items() if v is not None and accepts(name, k)}
     try:
         task = make_task(name, **overrides)
     except (ValueError, FileNotFoundError):
@@ -256,6 +257,10 @@ def _build_task(config: RunConfig):
     except Exception as err:  # a user's task function failed: say where, in one line
         raise ValueError(f"task {name!r} failed to build: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}") from None
     task = contract.check(task)  # a user's task built without tasks.build.make: its costs' shapes
+    for k, flag in (("n_rollouts", "--rollouts"), ("n_elite", "--elites")):
+        # a task function without the option: only its own value can be asked for (a resume asks)
+        if given[k] is not None and k not in overrides and getattr(task.spec, k) != given[k]:
+            raise ValueError(f"task {name!r} takes no {k}, so {flag} cannot be set")
     if config.bound_gain_weights:
         task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
     task = task if config.method is None else with_method(task, config.method)
@@ -412,6 +417,7 @@ def _main(argv, signals: _Signals) -> int:
     except ValueError as err:
         return _error(str(err))
     lock = [distributed.run_lock(out, create=args.resume is None)]  # process 0's alone
+    signals.cleanup = lambda: lock[0].release(tidy=args.resume is None)
     code = 1
     try:
         with signals.held():

@@ -133,10 +133,46 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_before_compiling(tmp_path, c
 
     task = make_task("phantom_viapoint")
     memory.check_fits(task, 1, available=10**9)
-    with pytest.raises(ValueError, match="need about .* more than this machine's 1.0 MB"):
+    with pytest.raises(ValueError, match=r"need about .* more than this machine.s 1\.0 MB"):
         memory.check_fits(task, 4, available=10**6)
     out = tmp_path / "run"
     assert train.main(["--task", "phantom_viapoint", "--rollouts", "100000000", "--out", str(out),
                        "--no-plots"]) == 2
     assert "more than this machine's" in one_line(capsys.readouterr().err)
     assert not out.exists()
+
+
+def test_a_signal_after_the_lock_is_taken_leaves_no_directory(tmp_path):
+    """A new run stopped during start-up, once its directory and lock exist (compiling, with an
+    empty cache): both are removed, as docs/cli.md says."""
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", "PI2JAX_CACHE_DIR": str(tmp_path / "cache")}
+    proc = subprocess.Popen([sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint",
+                             "--updates", "2", "--no-plots", "--out", str(out)],
+                            stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 120
+    while not (out / ".lock").exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    assert (out / ".lock").exists(), "the run never took its lock"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "SIGINT during start-up" in one_line(err)
+    assert not out.exists()
+
+
+def test_a_task_function_without_keywords_resumes(tmp_path, monkeypatch, capsys):
+    from pi2jax import train
+
+    (tmp_path / "kwless_task.py").write_text(
+        "from examples.planar_dwell import make_task as _make\n\n\ndef make_task():\n    return _make()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    task, out = "kwless_task:make_task", tmp_path / "run"
+    assert train.main(["--task", task, "--updates", "2", "--out", str(out), "--no-plots"]) == 0
+    assert train.main(["--resume", str(out), "--task", task, "--updates", "3", "--no-plots"]) == 0
+    capsys.readouterr()
+    assert train.main(["--task", task, "--rollouts", "3", "--updates", "2", "--no-plots",
+                       "--out", str(tmp_path / "other")]) == 2
+    assert "takes no n_rollouts, so --rollouts cannot be set" in one_line(capsys.readouterr().err)

@@ -238,6 +238,7 @@ def test_sigint_while_importing_in_a_real_process(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and one_line(err), err
     assert "SIGINT during start-up" in err
+    assert not (tmp_path / "run").exists()  # neither the new directory nor its lock is left
 
 
 def test_policy_npz_is_replaced_whole(runs, tmp_path, capsys, monkeypatch):
