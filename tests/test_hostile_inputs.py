@@ -176,3 +176,21 @@ def test_a_task_function_without_keywords_resumes(tmp_path, monkeypatch, capsys)
     assert train.main(["--task", task, "--rollouts", "3", "--updates", "2", "--no-plots",
                        "--out", str(tmp_path / "other")]) == 2
     assert "takes no n_rollouts, so --rollouts cannot be set" in one_line(capsys.readouterr().err)
+
+
+def test_an_edited_history_is_refused_on_resume(tmp_path, capsys):
+    from pi2jax import train
+
+    task = "examples.planar_dwell:make_task"
+    out = tmp_path / "run"
+    assert train.main(["--task", task, "--updates", "3", "--out", str(out), "--no-plots"]) == 0
+    path = out / "history.csv"
+    lines = path.read_text().splitlines()
+    fields = lines[2].split(",")
+    fields[2] = str(float(fields[2]) * 0.5)  # update 1's cost, halved
+    path.write_text("\n".join([*lines[:2], ",".join(fields), *lines[3:]]) + "\n")
+    before = path.read_bytes()
+    capsys.readouterr()
+    assert train.main(["--resume", str(out), "--task", task, "--updates", "4", "--no-plots"]) == 2
+    assert "is not the history its checkpoint wrote" in one_line(capsys.readouterr().err)
+    assert path.read_bytes() == before

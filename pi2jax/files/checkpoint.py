@@ -43,14 +43,16 @@ _NAME = re.compile(r"^[A-Za-z0-9_]+\.npy$")
 
 
 def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed, snapshots,
-         skipped=0, runtime: dict | None = None, rows=None) -> Path:
+         skipped=0, runtime: dict | None = None, rows=None, history_sha256=None) -> Path:
     """Write ``directory/checkpoint.npz`` atomically (a unique temporary file, fsync, rename).
 
     state: a LearnerState (NumPy or JAX arrays; with a leading seed axis S for S learners);
     key: (2,) or (S, 2); n_failed, skipped: ints, or lists of S ints (the last update's failed
     roll-outs and whether it was skipped); snapshots: {update: {"q", "q_d", "kp", "sites", "qpos"}}
     (arrays), or a list of S of those; runtime: what the run ran on (JSON-able), checked on
-    resume; rows: not stored (the history is the run's history.csv), accepted for older callers."""
+    resume; rows: not stored (the history is the run's history.csv), accepted for older callers;
+    history_sha256: the SHA-256 (hex) of each learner's history.csv up to next_call (a str, or a
+    list of S), which a resume compares with the file (None: not kept, as in older checkpoints)."""
     del rows
     paths = state_paths(state)
     arrays = {name: np.asarray(leaf) for name, leaf in zip(paths, jax.tree.leaves(state))}
@@ -61,7 +63,7 @@ def save(directory: Path, *, config: dict, state, key, next_call: int, n_failed,
     updates = [sorted(int(u) for u in snaps) for snaps in (snapshots if per_learner else [snapshots])]
     meta = {"format": FORMAT, "config": config, "next_call": int(next_call), "n_failed": n_failed,
             "skipped": skipped, "snapshots": updates if per_learner else updates[0],
-            "per_learner": per_learner, "runtime": runtime,
+            "per_learner": per_learner, "runtime": runtime, "history_sha256": history_sha256,
             "state": [[name, list(parts), arrays[name].dtype.str] for name, parts in paths.items()]}
     path = Path(directory) / FILE
     with rundir.atomic_file(path) as f:  # a reader sees the old checkpoint or the new one, never half
@@ -191,6 +193,11 @@ def _check_meta(meta: dict, path) -> None:
         raise ValueError(f"{path}: field 'rows' is not a list")
     if meta.get("runtime") is not None and not isinstance(meta["runtime"], dict):
         raise ValueError(f"{path}: field 'runtime' is not a JSON object")
+    digest = meta.get("history_sha256")
+    hexes = digest if isinstance(digest, list) else [digest]
+    if digest is not None and not all(isinstance(h, str) and re.fullmatch(r"[0-9a-f]{64}", h)
+                                      for h in hexes):
+        raise ValueError(f"{path}: field 'history_sha256' is not what a checkpoint holds")
 
 
 def read_meta(directory) -> dict:
@@ -294,6 +301,7 @@ def _load(archive: _Archive, expect, snapshot_shapes) -> dict:
     snapshots = [{u: _snapshot(data, f"{prefix}{u}_") for u in ups} for prefix, ups in snaps]
     meta.setdefault("skipped", [0] * len(meta["n_failed"]) if isinstance(meta["n_failed"], list) else 0)
     meta.setdefault("runtime", None)
+    meta.setdefault("history_sha256", None)
     meta.pop("format", None)
     meta.pop("state", None)
     return {**meta, "snapshots": snapshots if per_learner else snapshots[0], "key": data["key"],

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import hashlib
 import io
 import json
 import os
@@ -119,6 +120,17 @@ def read_history(path, n_rows: int, n_rollouts: int) -> tuple[list[dict], int, l
 
 
 MAX_HISTORY_BYTES = 256 * safe_paths.MiB  # a history.csv: about 1 kB a row
+
+
+def history_sha256(path, n_rows: int) -> str | None:
+    """The SHA-256 (hex) of the header and first ``n_rows`` rows of a history.csv, the lines
+    :func:`read_history` reads, whatever their line ends (CRLF as written, or LF); None for no
+    rows."""
+    if n_rows == 0:
+        return None
+    safe_paths.check_readable(path, MAX_HISTORY_BYTES)
+    lines = Path(path).read_bytes().split(b"\n")[:n_rows + 1]
+    return hashlib.sha256(b"".join(line.rstrip(b"\r") + b"\n" for line in lines)).hexdigest()
 
 
 class _History:
@@ -260,6 +272,11 @@ class Recorder:
                 read = [read_history(d / "history.csv", self.start, n_rollouts) for d in self.dirs]
                 self.rows = [rows for rows, _, _ in read]
                 self._ends = [(end, header) for _, end, header in read]
+                digests = resume.get("history_sha256")
+                for d, want in zip(self.dirs, per(digests) if digests is not None else ()):
+                    if want is not None and history_sha256(d / "history.csv", self.start) != want:
+                        raise ValueError(f"{d / 'history.csv'} is not the history its checkpoint "
+                                         f"wrote: its first {self.start} rows were edited")
 
     def make_dirs(self) -> None:
         """Create the directories of :attr:`dirs` (OSError when one cannot be)."""
@@ -354,7 +371,9 @@ class Recorder:
         holds the rows so far on disk (:meth:`write_histories`), so that a checkpoint never
         needs rows its history lacks."""
         self.write_histories()
+        digests = [history_sha256(d / "history.csv", next_call) for d in self.dirs]
         return checkpoint.save(self.out, config=config, state=state, key=key, runtime=runtime,
+                               history_sha256=digests if self.batched else digests[0],
                                **self.checkpoint_fields(next_call))
 
     def write_histories(self) -> None:
