@@ -336,7 +336,8 @@ def _initial_state(task, config: RunConfig, out, resuming: bool):
         return fresh, key, None
     n, d = task.spec.dmp.n_steps, task.spec.dmp.n_dofs
     nq = getattr(task.model, "nq", None)
-    shapes = {"q": (n, d), "q_d": (n, d), "kp": (n, d), "sites": (n, None, 3), "qpos": (n, nq)}
+    sites = len(task.spec.wiring.site_ids)  # every dimension a file declares: the task's own
+    shapes = {"q": (n, d), "q_d": (n, d), "kp": (n, d), "sites": (n, sites, 3), "qpos": (n, nq)}
     ck = checkpoint.load(out, expect=checkpoint.expected_members(fresh, key), snapshot_shapes=shapes)
     state = jax.tree.map(jnp.asarray, checkpoint.restore(fresh, ck["arrays"]))
     return state, jnp.asarray(ck["key"]), ck

@@ -194,3 +194,23 @@ def test_an_edited_history_is_refused_on_resume(tmp_path, capsys):
     assert train.main(["--resume", str(out), "--task", task, "--updates", "4", "--no-plots"]) == 2
     assert "is not the history its checkpoint wrote" in one_line(capsys.readouterr().err)
     assert path.read_bytes() == before
+
+
+def test_a_checkpoint_snapshot_of_another_site_count_is_refused(tmp_path, capsys):
+    import numpy as np
+
+    from pi2jax import train
+
+    task = "examples.planar_dwell:make_task"
+    out = tmp_path / "run"
+    assert train.main(["--task", task, "--updates", "2", "--out", str(out), "--no-plots"]) == 0
+    path = out / "checkpoint.npz"
+    with np.load(path) as z:
+        members = {k: z[k] for k in z.files}
+    name = next(k for k in members if k.startswith("snap") and k.endswith("_sites"))
+    n = members[name].shape[0]
+    members[name] = np.zeros((n, 400, 3), members[name].dtype)  # 400 sites: the task has fewer
+    np.savez(path, **members)
+    capsys.readouterr()
+    assert train.main(["--resume", str(out), "--task", task, "--updates", "3", "--no-plots"]) == 2
+    assert f"snapshot member {name} has shape [{n}, 400, 3]" in one_line(capsys.readouterr().err)
