@@ -7,14 +7,16 @@
 Per task, three training runs of the task's defaults, each one ``python -m pi2jax.train --seeds S``
 run (the learners vmapped in one compiled function, seeds 0..S-1): nominal, and randomised with
 the task's RANGES (``--randomize``; fixed before the runs, the same for every seed), each noisy
-roll-out drawing its own errors ("per roll-out") or the K of an update sharing one draw ("per
-update", ``per=update``). Every
+roll-out drawing its own errors ("per roll-out"), the K of an update sharing one draw ("per
+update", ``per=update``), or each sample run in 4 models that all K share and weighed by its mean
+cost over them ("4 models", ``per=update,models=4``: 4 K roll-outs an update). Every
 policy is then replayed in MuJoCo's C engine under the robustness command's perturbations, noise
 left out (``pi2jax.robustness.default_perturbations``: time shifts, gain errors, and each model
 error that reaches the task's model alone, of both signs, at two or three magnitudes), and scored
 by the task's success measure. The time per update of both is measured side by side in one
-process: each task's compiled iteration (one learner, the task's K), nominal and randomised per
-roll-out, called in turn, ROUNDS rounds of CALLS calls, the median per call.
+process: each task's compiled iteration (one learner, the task's K), nominal and each
+randomisation, called in turn, ROUNDS rounds of CALLS calls, the median per call. ``--trainings``
+runs some of them; ``--into JSON`` adds them to an earlier result (its other trainings kept).
 
 Writes RESULTS/randomized.json (per policy and perturbation), randomized.md (the tables) and
 randomized-<task>.png (success against each error's magnitude, nominal against randomised).
@@ -37,8 +39,9 @@ RANGES = {  # what each task's randomised run draws (pi2jax.train --randomize)
     "phantom_switch": "mass=0.2,object_damping=0.3,object_friction=0.3,object_stiffness=0.3,torque=0.15",
     "cbi_door": "mass=0.2,joint_damping=0.5,object_damping=0.3,object_friction=0.35,torque=0.1",
 }
-TRAININGS = ("nominal", "per roll-out", "per update")
-DRAW = {"per roll-out": "", "per update": ",per=update"}  # what --randomize adds to RANGES
+TRAININGS = ("nominal", "per roll-out", "per update", "4 models")
+DRAW = {"per roll-out": "", "per update": ",per=update",  # what --randomize adds to RANGES
+        "4 models": ",per=update,models=4"}
 ROUNDS, CALLS = 5, 10
 RESULTS = Path(__file__).resolve().parent / "results" / "randomized"
 
@@ -95,8 +98,8 @@ def evaluate_policies(task, run: Path, seeds: int) -> list[dict]:
     return out
 
 
-def time_per_update(task_name: str) -> dict:
-    """ms per update of the compiled iteration, nominal and randomised, measured in turn."""
+def time_per_update(task_name: str, trainings=TRAININGS) -> dict:
+    """ms per update of the compiled iteration, nominal and each randomisation, measured in turn."""
     import jax
 
     from pi2jax.base import error_spec
@@ -105,8 +108,11 @@ def time_per_update(task_name: str) -> dict:
     from pi2jax.tasks import make_task
 
     nominal = make_task(task_name)
-    tasks = {"nominal": nominal,
-             "randomised": randomization.randomized(nominal, **error_spec.parse(RANGES[task_name]))}
+    tasks = {"nominal": nominal}
+    for k in trainings:
+        if k in DRAW:
+            spec = error_spec.parse(RANGES[task_name] + DRAW[k])
+            tasks[k] = randomization.randomized(nominal, **spec)
     steps = {k: it.CompiledIteration(t) for k, t in tasks.items()}
     states = {k: it.init(t) for k, t in tasks.items()}
     times = {k: [] for k in tasks}
@@ -121,16 +127,17 @@ def time_per_update(task_name: str) -> dict:
             jax.block_until_ready(state)
             times[k].append(1000 * (time.perf_counter() - t0) / CALLS)
     ms = {k: float(np.median(v)) for k, v in times.items()}
-    return {"ms_per_update": ms, "rounds_ms": times, "ratio": ms["randomised"] / ms["nominal"],
+    return {"ms_per_update": ms, "rounds_ms": times,
+            "ratio": {k: ms[k] / ms["nominal"] for k in ms if k != "nominal"},
             "compile_s": {k: s.compile_s for k, s in steps.items()}}
 
 
-def run_task(task_name: str, seeds: int, out: Path) -> dict:
+def run_task(task_name: str, seeds: int, out: Path, trainings=TRAININGS, into=None) -> dict:
     from pi2jax.tasks import make_task
 
     task = make_task(task_name)
-    result = {"ranges": RANGES[task_name], "seeds": seeds}
-    for training in TRAININGS:
+    result = dict(into or {}) | {"ranges": RANGES[task_name], "seeds": seeds}
+    for training in trainings:
         t0 = time.perf_counter()
         run = train(task_name, training, seeds, out)
         train_s = time.perf_counter() - t0
@@ -138,7 +145,11 @@ def run_task(task_name: str, seeds: int, out: Path) -> dict:
         result[training] = {"train_wall_s": train_s, "policies": policies}
         print(f"{task_name} {training}: trained and replayed in {time.perf_counter() - t0:.0f} s",
               file=sys.stderr, flush=True)
-    result["timing"] = time_per_update(task_name)
+    timing = time_per_update(task_name, trainings)
+    old = (into or {}).get("timing")
+    if old is not None:  # the earlier trainings' timing, kept beside the new one's
+        timing = {"earlier": old, **timing}
+    result["timing"] = timing
     return result
 
 
@@ -154,22 +165,36 @@ def succeeding(result: dict, training: str) -> dict:
     return {n: sum(p["robustness"][i]["success"] > 0.5 for p in policies) for i, n in enumerate(names)}
 
 
+OLD_NAMES = {"randomised": "per roll-out"}  # a training's name in earlier results
+
+
+def timed(timing: dict, training: str) -> tuple[float, float] | None:
+    """(ms per update, its ratio to the nominal iteration timed beside it) of a training, from the
+    measurement that timed it (an earlier one under "earlier"); None where none did."""
+    for t in (timing, timing.get("earlier") or {}):
+        ms = {OLD_NAMES.get(k, k): v for k, v in t.get("ms_per_update", {}).items()}
+        if training in ms:
+            return ms[training], ms[training] / ms["nominal"]
+    return None
+
+
 def tables(results: dict) -> str:
     lines = []
     for task, r in results["tasks"].items():
         n = r["seeds"]
-        t = r["timing"]["ms_per_update"]
-        counts = [succeeding(r, k) for k in TRAININGS]
-        lines += [f"### {task}", "", f"Randomised with `--randomize {r['ranges']}` (per roll-out) "
-                  f"and `--randomize {r['ranges']},per=update` (per update).", "",
-                  "| | nominal training | randomised, per roll-out | randomised, per update |",
-                  "| --- | ---: | ---: | ---: |"]
-        for training_key, label in (("cost_final", "nominal cost, median"),
-                                    ("cost_gain", "gain cost, median")):
-            cells = [f"{_median(p[training_key] for p in r[k]['policies']):.4g}" for k in TRAININGS]
+        names = [k for k in TRAININGS if k in r]
+        counts = [succeeding(r, k) for k in names]
+        lines += [f"### {task}", "", f"`--randomize {r['ranges']}`, and with `per=update` and "
+                  "`per=update,models=4`.", "",
+                  f"| | {' | '.join(names)} |", "| --- |" + " ---: |" * len(names)]
+        for key, label in (("cost_final", "nominal cost, median"), ("cost_gain", "gain cost, median")):
+            cells = [f"{_median(p[key] for p in r[k]['policies']):.4g}" for k in names]
             lines.append(f"| {label} | {' | '.join(cells)} |")
-        lines.append(f"| time per update [ms], one learner, side by side | {t['nominal']:.1f} | "
-                     f"{t['randomised']:.1f} ({r['timing']['ratio']:.2f}x) | |")
+        cells = []
+        for k in names:
+            t = timed(r["timing"], k)
+            cells.append("" if t is None else f"{t[0]:.1f}" if k == "nominal" else f"{t[0]:.1f} ({t[1]:.2f}x)")
+        lines.append(f"| time per update [ms], one learner, side by side | {' | '.join(cells)} |")
         for name in counts[0]:
             cells = [f"{c[name]}/{n}" for c in counts]
             lines.append(f"| {name}: policies that succeed | {' | '.join(cells)} |")
@@ -193,16 +218,17 @@ def figures(results: dict, directory: Path) -> list[Path]:
     written = []
     for task, r in results["tasks"].items():
         rows0 = r["nominal"]["policies"][0]["robustness"]
-        share = {k: np.array(list(succeeding(r, k).values())) / r["seeds"] for k in TRAININGS}
+        names = [k for k in TRAININGS if k in r]
+        share = {k: np.array(list(succeeding(r, k).values())) / r["seeds"] for k in names}
         panels = {}
         for i, row in enumerate(rows0):
             where = kind_of(row["params"])
             if where is None:
                 continue
             kind, x = where
-            panel = panels.setdefault(kind, {"x": [0.0], "series": {k: [share[k][0]] for k in TRAININGS}})
+            panel = panels.setdefault(kind, {"x": [0.0], "series": {k: [share[k][0]] for k in names}})
             panel["x"].append(x)
-            for k in TRAININGS:
+            for k in names:
                 panel["series"][k].append(share[k][i])
         entries = [{"name": kind, "xlabel": "delay [control steps]" if kind == "delay" else
                     "relative error", **p} for kind, p in panels.items()]
@@ -217,9 +243,10 @@ def write(results: dict, directory: Path) -> None:
 
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "randomized.json").write_text(json.dumps(jsonable(results), indent=1) + "\n")
-    m = results["machine"]
-    head = (f"`{results['command']}`: {m['cpu']}, {m['cores']} cores; jax {m['jax']}, "
-            f"mujoco {m['mujoco']}; {m['wall_s']:.0f} s\n\n")
+    commands = results.get("commands", [results["command"]])
+    machines = results.get("machines", [results["machine"]])
+    head = "".join(f"`{c}`: {m['cpu']}, {m['cores']} cores; jax {m['jax']}, mujoco {m['mujoco']}; "
+                   f"{m.get('wall_s', float('nan')):.0f} s\n\n" for c, m in zip(commands, machines))
     (directory / "randomized.md").write_text(head + tables(results))
     figures(results, directory)
 
@@ -229,9 +256,12 @@ def main(argv=None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m benchmarks.randomized", description=__doc__.splitlines()[0])
     p.add_argument("--tasks", nargs="+", default=list(RANGES), choices=list(RANGES))
+    p.add_argument("--trainings", nargs="+", default=list(TRAININGS), choices=list(TRAININGS))
     p.add_argument("--seeds", type=cli.bounded_int(2, 64), default=10)
     p.add_argument("--out", type=Path, default=Path("runs/randomized"), help="the training runs")
     p.add_argument("--results", type=Path, default=RESULTS, help="where the JSON, tables and figures go")
+    p.add_argument("--into", type=Path, default=None, metavar="JSON",
+                   help="add the trainings to this earlier result (written back to --results)")
     p.add_argument("--report", type=Path, default=None, metavar="JSON",
                    help="write the tables and figures again from a result file")
     args = p.parse_args(argv)
@@ -245,10 +275,20 @@ def main(argv=None) -> int:
 
     start = time.perf_counter()
     command = "python -m benchmarks.randomized" + (f" {' '.join(argv)}" if argv else "")
+    earlier = json.loads(args.into.read_text()) if args.into is not None else None
     results = {"command": command, "machine": machine(), "tasks": {}}
+    if earlier is not None:
+        results = {**earlier, "tasks": dict(earlier["tasks"]),
+                   "commands": [*earlier.get("commands", [earlier["command"]]), command],
+                   "machines": [*earlier.get("machines", [earlier["machine"]]), results["machine"]]}
     for task in args.tasks:
-        results["tasks"][task] = run_task(task, args.seeds, args.out)
-    results["machine"]["wall_s"] = round(time.perf_counter() - start, 1)
+        before = results["tasks"].get(task)
+        results["tasks"][task] = run_task(task, args.seeds, args.out, args.trainings, before)
+    wall = round(time.perf_counter() - start, 1)
+    if earlier is not None:
+        results["machines"][-1]["wall_s"] = wall
+    else:
+        results["machine"]["wall_s"] = wall
     write(results, args.results)
     print(tables(results))
     return 0

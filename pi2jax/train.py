@@ -474,14 +474,15 @@ def _locked(args, signals: _Signals, out: Path, lock: list, config: RunConfig | 
     batched = n_seeds > 1  # S learners: every array of state, key and metrics has a leading S axis
     seeds = [config.seed + s for s in range(n_seeds)]
     # One learner: its roll-outs split over the devices; S learners: the learners split over them.
-    mesh = distributed.mesh(n_seeds if batched else spec.n_rollouts + 1) if spec.engine.shards else None
+    mesh = distributed.mesh(n_seeds if batched else spec.n_rollouts * spec.n_models + 1) \
+        if spec.engine.shards else None
     runtime = _runtime_info(mesh, spec.engine)
     if args.resume is not None:
         _check_runtime(meta.get("runtime"), runtime, out, "learners" if batched else "roll-outs")
 
     t_start = time.perf_counter()
     state, key, ck = _initial_state(task, config, out, args.resume is not None)
-    rec = Recorder(out, seeds, n_rollouts=spec.n_rollouts, updates=updates,
+    rec = Recorder(out, seeds, n_rollouts=spec.n_rollouts * spec.n_models, updates=updates,
                    snapshot_at=info.snapshots, resume=ck)
     try:
         with signals.held():

@@ -262,3 +262,25 @@ def test_the_command_line_trains_records_and_resumes_a_randomised_run(tmp_path, 
     assert exit_.value.code == 2
     assert "mass is a relative half-width and must be in [0, 1)" in capsys.readouterr().err
     assert json.loads((straight / "summary.json").read_text())["cost_final"] > 0
+
+
+def test_several_models_per_sample_weigh_it_by_its_mean_cost(phantom_task):
+    """models=M: each sample runs in M models (K M rows, sample-major), and the update sees its
+    mean cost over them: with no error, the M rows are the nominal roll-out, so the update is the
+    nominal one; the draws are M per update, shared by the samples with per=update."""
+    key, state = jax.random.PRNGKey(3), it.init(phantom_task)
+    four = phantom_task.replace(spec=phantom_task.spec.replace(n_models=4),
+                                hyper=phantom_task.hyper._replace(randomize=me.Ranges.of()))
+    _, nominal = it.jit_iteration(phantom_task, state, key)
+    _, metrics = it.jit_iteration(four, state, key)
+    np.testing.assert_allclose(np.asarray(metrics.rollout_costs), np.asarray(nominal.rollout_costs),
+                               rtol=1e-6)
+    # the evaluation row, last, is nominal (a batch of 17 rows rounds a little apart from one of 5)
+    np.testing.assert_allclose(float(metrics.cost), float(nominal.cost), rtol=1e-5)
+    task = rz.randomized(phantom_task, per="update", models=4, mass=0.2)
+    assert task.spec.n_models == 4 and rz.half_widths(task)["models"] == 4
+    errors = jax.device_get(it.rollout_errors(task, key, 4, 4))
+    by_sample = errors.mass[:16].reshape(4, 4, -1)
+    assert all(np.array_equal(by_sample[0], by_sample[k]) for k in range(1, 4))  # shared
+    assert len({row.tobytes() for row in by_sample[0]}) == 4  # four models
+    np.testing.assert_array_equal(errors.mass[16], 1.0)

@@ -22,14 +22,14 @@ def test_tables_and_figures_from_a_result(tmp_path):
             "nominal": {"policies": [_policy([1, 0, 0, 1]), _policy([1, 1, 0, 0])]},
             "per roll-out": {"policies": [_policy([1, 1, 1, 1]), _policy([1, 1, 1, 0])]},
             "per update": {"policies": [_policy([1, 1, 1, 1]), _policy([0, 0, 0, 0])]},
-            "timing": {"ms_per_update": {"nominal": 10.0, "randomised": 11.0}, "ratio": 1.1}}
+            "timing": {"ms_per_update": {"nominal": 10.0, "per roll-out": 11.0}}}
     result = {"command": "python -m benchmarks.randomized", "tasks": {"phantom_viapoint": task},
               "machine": {"cpu": "cpu", "cores": 2, "jax": "x", "mujoco": "y", "wall_s": 1.0}}
     assert rb.succeeding(task, "nominal") == {"nominal": 2, "gains -10%": 1, "mass +20%": 0,
                                               "gain EB -10%": 1}
     text = rb.tables(result)
     assert "| mass +20%: policies that succeed | 0/2 | 2/2 | 1/2 |" in text
-    assert "| 10.0 | 11.0 (1.10x) | |" in text
+    assert "| 10.0 | 11.0 (1.10x) |  |" in text
     assert rb.kind_of(ROWS[2][1]) == ("mass", 0.2) and rb.kind_of(ROWS[1][1])[0] == "gains (all joints)"
     assert rb.kind_of(ROWS[3][1]) is None
     report = tmp_path / "randomized.json"

@@ -5,6 +5,8 @@ JAX starts.
 The kinds and what they mean: :mod:`pi2jax.physics.model_errors`. ``per``: ``rollout`` (default),
 each noisy roll-out draws its own errors; ``update``, the K noisy roll-outs of an update share one
 draw (common random numbers: they differ by their exploration only), a new one each update.
+``models``: M (default 1), each noisy sample runs in M models and is weighed by its mean cost over
+them (K M roll-outs an update).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ KINDS = ("mass", "joint_damping", "joint_friction", "object_damping", "object_fr
 MAX_DELAY = 50  # control steps: the largest delay buffer a task may ask for
 NONE = "none"
 DRAWS = ("rollout", "update")  # per=...: one draw per noisy roll-out, or one per update
+MAX_MODELS = 64  # models=M: the models each noisy sample runs in
 
 
 def check(kind: str, value):
@@ -26,6 +29,13 @@ def check(kind: str, value):
         if value not in DRAWS:
             raise ValueError(f"randomize: per must be one of {', '.join(DRAWS)}, got {value!r}")
         return value
+    if kind == "models":
+        whole = isinstance(value, int) and not isinstance(value, bool)
+        m = value if whole else int(value) if isinstance(value, str) and value.isdigit() else None
+        if m is None or not 1 <= m <= MAX_MODELS:
+            raise ValueError(f"randomize: models must be a whole number from 1 to {MAX_MODELS}, "
+                             f"got {value!r}")
+        return m
     if kind not in KINDS:
         raise ValueError(f"randomize: no model error {kind!r}; the kinds: {', '.join(KINDS)}")
     try:
@@ -64,7 +74,7 @@ def parse(text: str) -> dict:
 
 def text(values: dict) -> str:
     """The canonical text of {kind: value}: the kinds in :data:`KINDS` order, zeros left out, then
-    ``per=update`` where so; "none" for no error. What a run's config records and a resume
+    ``per=update`` and ``models=M`` where so; "none" for no error. What a run's config records and a resume
     compares."""
     for k in values:
         check(k, values[k])
@@ -72,7 +82,9 @@ def text(values: dict) -> str:
     if not items:
         return NONE
     per = [f"per={values['per']}"] if values.get("per", DRAWS[0]) != DRAWS[0] else []
-    return ",".join([*(f"{k}={int(v)}" if k == "delay" else f"{k}={v!r}" for k, v in items), *per])
+    models = [f"models={int(values['models'])}"] if int(values.get("models", 1)) != 1 else []
+    return ",".join([*(f"{k}={int(v)}" if k == "delay" else f"{k}={v!r}" for k, v in items),
+                     *per, *models])
 
 
 def canonical(spec: str) -> str:

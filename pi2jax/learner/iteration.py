@@ -115,21 +115,27 @@ def roll_out(task: Task, params: dict, errors: model_errors.ModelErrors | None =
 ERRORS_STREAM = 0x6D6F64  # folded into an update's key for its roll-outs' model errors
 
 
-def rollout_errors(task: Task, key: jax.Array, n_new: int) -> model_errors.ModelErrors | None:
+def rollout_errors(task: Task, key: jax.Array, n_new: int, n_models: int = 1
+                   ) -> model_errors.ModelErrors | None:
     """The model errors of an update's batch: the K noisy roll-outs' own, drawn from ``key``
     (folded with ERRORS_STREAM, so the exploration noise is the one a nominal run draws), or one
     draw for all K where ``task.hyper.randomize.shared`` (per=update), and the nominal model for
-    row K + 1, the evaluation. Leaves (K + 1, ...). None for a task that is not
-    randomised (``task.hyper.randomize == ()``)."""
+    row K + 1, the evaluation. Leaves (K + 1, ...). With ``n_models`` = M: each sample's M rows
+    (sample-major, K M of them) draw M models, the same M for every sample where shared; leaves
+    (K M + 1, ...). None for a task that is not randomised (``task.hyper.randomize == ()``)."""
     ranges = task.hyper.randomize
     if not isinstance(ranges, model_errors.Ranges):
         return None
     wiring = task.spec.wiring
     layout = model_errors.Layout.of(task.model, wiring)
-    keys = jax.random.split(jax.random.fold_in(key, ERRORS_STREAM), n_new)
+    keys = jax.random.split(jax.random.fold_in(key, ERRORS_STREAM), n_new * n_models)
     drawn = jax.vmap(lambda k: model_errors.draw(k, ranges, layout, wiring.max_delay))(keys)
-    drawn = jax.tree.map(lambda x: jnp.where(ranges.shared > 0, jnp.broadcast_to(x[:1], x.shape), x),
-                         drawn)  # per=update: the first draw for all K (common random numbers)
+
+    def shared(x):  # per=update: the first sample's M draws for all K (common random numbers)
+        by_sample = x.reshape(n_new, n_models, *x.shape[1:])
+        return jnp.broadcast_to(by_sample[:1], by_sample.shape).reshape(x.shape)
+
+    drawn = jax.tree.map(lambda x: jnp.where(ranges.shared > 0, shared(x), x), drawn)
     return jax.tree.map(lambda a, b: jnp.concatenate([a, b.astype(a.dtype)[None]]), drawn,
                         model_errors.nominal(layout))
 
@@ -185,16 +191,22 @@ def iteration(task: Task, state: LearnerState, key: jax.Array, mesh: jax.shardin
     variance = opt.exploration(state, params)
     # The K noisy roll-outs and, as row K + 1, the noiseless one of theta: one batch, one physics scan.
     samples, _ = opt.ask(key, state, params)
-    rows = _with_theta(samples, state.theta)
-    errors = rollout_errors(task, key, n_new)
+    m = spec.n_models  # each sample in M models (a randomised task's), its costs their mean
+    simulated = samples if m == 1 else {g: jnp.repeat(x, m, axis=0) for g, x in samples.items()}
+    rows = _with_theta(simulated, state.theta)
+    errors = rollout_errors(task, key, n_new, m)
     if errors is None:
         batch = spec.engine.batched(roll_out, mesh)(task, rows)
     else:
         batch = spec.engine.batched(lambda task, row: roll_out(task, *row), mesh)(task, (rows, errors))
     plans, records, step_all, terminal_all = batch
-    step = {k: v[:n_new] for k, v in step_all.items()}
-    terminal = {k: v[:n_new] for k, v in terminal_all.items()}
-    last = lambda tree: jax.tree.map(lambda x: x[n_new], tree)  # noqa: E731
+    n_sim = n_new * m
+    step = {k: v[:n_sim] for k, v in step_all.items()}
+    terminal = {k: v[:n_sim] for k, v in terminal_all.items()}
+    if m > 1:
+        step = {k: v.reshape(n_new, m, *v.shape[1:]).mean(axis=1) for k, v in step.items()}
+        terminal = {k: v.reshape(n_new, m).mean(axis=1) for k, v in terminal.items()}
+    last = lambda tree: jax.tree.map(lambda x: x[n_sim], tree)  # noqa: E731
     evaluation = _evaluation(last(plans), last(records), last(step_all), last(terminal_all))
     q_new, phi_new = _totals(step, terminal, spec.dmp.n_steps)
 

@@ -27,7 +27,8 @@ def rollout_floats(task) -> int:
 
 def iteration_bytes(task, n_seeds: int = 1) -> int:
     """Estimated bytes of one iteration's roll-outs: (K + 1) roll-outs per learner."""
-    return TEMPORARIES * BYTES * (task.spec.n_rollouts + 1) * n_seeds * rollout_floats(task)
+    rows = task.spec.n_rollouts * task.spec.n_models + 1
+    return TEMPORARIES * BYTES * rows * n_seeds * rollout_floats(task)
 
 
 def machine_bytes() -> int | None:

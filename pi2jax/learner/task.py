@@ -41,7 +41,9 @@ class TaskSpec:
     :class:`pi2jax.engines.base.Engine` (MJX by default; set it with
     :func:`pi2jax.engines.use_engine`); method: the update, a
     :class:`pi2jax.methods.base.Method` (PI², Table 1, by default; set it with
-    :func:`pi2jax.methods.with_method`).
+    :func:`pi2jax.methods.with_method`); n_models: the models each noisy sample runs in, a randomised
+    task's (:func:`pi2jax.learner.randomization.randomized`): its per-step costs are their mean, so
+    that the update weighs the samples by how they do over M models (K M roll-outs an update).
     """
 
     dmp: DMPConfig
@@ -54,6 +56,7 @@ class TaskSpec:
     bound_gain_weights: bool = False
     engine: Engine = MJX()  # noqa: RUF009  frozen and hashable: one shared default is safe
     method: Method = PI2()  # noqa: RUF009
+    n_models: int = 1
 
     @property
     def n_total(self) -> int:
