@@ -87,18 +87,21 @@ def check_environment(prog: str) -> None:
         raise SystemExit(error(prog, problem))
 
 
-def setup_cpu(prog: str | None = None) -> None:
+def setup_cpu(prog: str | None = None, start_backend: bool = True) -> None:
     """The commands' JAX settings (:func:`pi2jax.configure_cpu`), made before JAX starts. Called from
     a process where JAX already runs (a test, a notebook), it keeps that process's settings.
     Raises ValueError (one line) for an unusable JAX_NUM_CPU_DEVICES; given ``prog``, it exits
-    instead, with that line and status 2 (:func:`check_environment`)."""
+    instead, with that line and status 2 (:func:`check_environment`). start_backend: also start
+    JAX's backend, so that a platform or XLA flag it refuses is that one line
+    (:func:`backend_problem`); False for a run over several processes, whose backend starts after
+    ``jax.distributed.initialize`` (the trainer checks it then)."""
     from pi2jax.base.runtime import backend_started, configure_cpu
 
     if prog is not None:
         check_environment(prog)
     if not backend_started():
         configure_cpu()  # its one ValueError, a bad JAX_NUM_CPU_DEVICES, check_environment has told
-        problem = backend_problem()
+        problem = backend_problem() if start_backend else None
         if problem is not None:
             if prog is not None:
                 raise SystemExit(error(prog, problem))

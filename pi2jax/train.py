@@ -73,8 +73,10 @@ def parser() -> argparse.ArgumentParser:
                    help="each noisy roll-out draws its own model and actuator errors: factors from "
                         "U(1-R, 1+R) for mass, joint_damping, joint_friction, object_damping, "
                         "object_friction, object_stiffness, torque, gravity (the feed-forward), and "
-                        "a delay of 0..R control steps (mjx only), e.g. mass=0.2,torque=0.1,delay=2; "
-                        "the evaluation stays nominal (default none; docs/robustness.md)")
+                        "a delay of 0..R control steps (mjx only); per=update: the K roll-outs of an "
+                        "update share one draw; models=M: each sample runs in M models, weighed by "
+                        "its mean cost; e.g. mass=0.2,torque=0.1,per=update,models=4; the evaluation "
+                        "stays nominal (default none; docs/robustness.md)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     distributed.add_arguments(p)
     return p
@@ -405,7 +407,7 @@ def _main(argv, signals: _Signals) -> int:
 
     try:
         setup = distributed.from_args(args)
-        cli.setup_cpu()
+        cli.setup_cpu(start_backend=setup is None)  # several processes: after initialize, below
         if args.resume is None:
             config, out = _new_run(args)
         else:
@@ -415,6 +417,9 @@ def _main(argv, signals: _Signals) -> int:
             if not (out / checkpoint.FILE).is_file():
                 raise ValueError(f"{out} holds no checkpoint ({checkpoint.FILE})")
         distributed.initialize(setup, PROG)  # before JAX starts; nothing without --coordinator
+        problem = cli.backend_problem() if setup is not None else None
+        if problem is not None:
+            raise ValueError(problem)
     except ValueError as err:
         return _error(str(err))
     lock = [distributed.run_lock(out, create=args.resume is None)]  # process 0's alone
