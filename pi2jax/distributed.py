@@ -104,6 +104,11 @@ def initialize(setup: Setup | None, prog: str) -> None:
     if setup.coordinator is None:
         kwargs.update({k: v for k, v in (("num_processes", setup.num_processes),
                                          ("process_id", setup.process_id)) if v is not None})
+    if setup.coordinator is not None and setup.process_id == 0:
+        busy = _port_in_use(setup.coordinator)
+        if busy:
+            raise ValueError(f"process 0 cannot serve the run at {setup.coordinator}: {busy}; pick "
+                             "another port")
     import signal
 
     on_term = signal.getsignal(signal.SIGTERM)
@@ -122,6 +127,24 @@ def initialize(setup: Setup | None, prog: str) -> None:
     _State.setup = setup._replace(num_processes=jax.process_count(), process_id=jax.process_index())
     _State.watchdog = _Watchdog(prog, _State.setup)
     _State.watchdog.start()
+
+
+def _port_in_use(address: str) -> str:
+    """Why process 0 could not listen on ``address``'s port (e.g. "the port is in use"), or "".
+    Checked before JAX's coordinator tries, which fails there with a C++ log line or a crash."""
+    import errno
+    import socket
+
+    port = address.rpartition(":")[2]
+    if not port.isdigit():
+        return ""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as gRPC: TIME_WAIT is free
+        try:
+            sock.bind(("", int(port)))
+        except OSError as err:
+            return "the port is in use" if err.errno == errno.EADDRINUSE else (err.strerror or str(err))
+    return ""
 
 
 def active() -> bool:

@@ -214,3 +214,17 @@ def test_a_checkpoint_snapshot_of_another_site_count_is_refused(tmp_path, capsys
     capsys.readouterr()
     assert train.main(["--resume", str(out), "--task", task, "--updates", "3", "--no-plots"]) == 2
     assert f"snapshot member {name} has shape [{n}, 400, 3]" in one_line(capsys.readouterr().err)
+
+
+def test_a_coordinator_port_in_use_is_one_line(tmp_path):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        run = command("pi2jax.train", "--task", "phantom_viapoint", "--updates", "1", "--no-plots",
+                      "--out", str(tmp_path / "run"), "--coordinator", f"127.0.0.1:{port}",
+                      "--num-processes", "2", "--process-id", "0", "--timeout", "10")
+    assert run.returncode == 2 and "the port is in use" in one_line(run.stderr)
+    assert not (tmp_path / "run").exists()
