@@ -102,7 +102,8 @@ def main(argv=None) -> int:
             cmd = [sys.executable, "-m", "pi2jax.train", *train, "--coordinator", f"127.0.0.1:{port}",
                    "--num-processes", str(args.processes), "--process-id", str(i), *extra]
             quiet = {} if i == 0 else dict(stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-            procs.append(subprocess.Popen(cmd, env=env, start_new_session=True, **quiet))
+            procs.append(subprocess.Popen(cmd, env=env, start_new_session=True,
+                                          preexec_fn=_die_with_parent, **quiet))
             outputs.append([])
             if i:
                 readers.append(threading.Thread(target=_keep, args=(procs[i].stdout, outputs[i]), daemon=True))
@@ -114,6 +115,16 @@ def main(argv=None) -> int:
         for proc in procs:
             if proc.poll() is None:
                 proc.kill()
+
+
+def _die_with_parent() -> None:
+    """In a worker, before it runs: SIGTERM when the launcher dies, however it dies (SIGKILL
+    included), so that no worker outlives it; a SIGTERM stops a run after its current update, with
+    its checkpoint (Linux's PR_SET_PDEATHSIG; elsewhere nothing)."""
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG = 1
 
 
 def _watch(procs, outputs, readers, received) -> int:

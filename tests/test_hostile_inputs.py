@@ -228,3 +228,34 @@ def test_a_coordinator_port_in_use_is_one_line(tmp_path):
                       "--num-processes", "2", "--process-id", "0", "--timeout", "10")
     assert run.returncode == 2 and "the port is in use" in one_line(run.stderr)
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow
+def test_a_killed_launcher_takes_its_workers_with_it(tmp_path):
+    """SIGKILL of ``python -m pi2jax.launch``: its workers get SIGTERM (they stop after their
+    update, with a checkpoint) instead of running on to the end."""
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    launcher = subprocess.Popen([sys.executable, "-m", "pi2jax.launch", "--processes", "2", "--",
+                                 "--task", "examples.planar_dwell:make_task", "--updates", "100000",
+                                 "--no-plots", "--out", str(out)], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while not (out / "history.csv").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)  # the workers are updating
+    assert (out / "history.csv").exists()
+    workers = subprocess.run(["pgrep", "-f", "--", f"--out {out}"], capture_output=True, text=True)
+    pids = [int(p) for p in workers.stdout.split() if int(p) != launcher.pid]
+    assert len(pids) >= 2, workers.stdout
+    launcher.send_signal(signal.SIGKILL)
+    launcher.wait(timeout=30)
+    deadline = time.monotonic() + 120
+    alive = pids
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.5)
+        alive = [p for p in alive if os.path.exists(f"/proc/{p}") and
+                 open(f"/proc/{p}/stat").read().split()[2] != "Z"]
+    assert not alive, f"workers {alive} outlived their launcher"
