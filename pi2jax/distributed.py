@@ -109,6 +109,8 @@ def initialize(setup: Setup | None, prog: str) -> None:
         if busy:
             raise ValueError(f"process 0 cannot serve the run at {setup.coordinator}: {busy}; pick "
                              "another port")
+    if setup.coordinator is not None:
+        rendezvous(setup)  # every process there, or one line: JAX's own wait ends in an abort
     import signal
 
     on_term = signal.getsignal(signal.SIGTERM)
@@ -127,6 +129,69 @@ def initialize(setup: Setup | None, prog: str) -> None:
     _State.setup = setup._replace(num_processes=jax.process_count(), process_id=jax.process_index())
     _State.watchdog = _Watchdog(prog, _State.setup)
     _State.watchdog.start()
+
+
+RENDEZVOUS_OFFSET = 1  # the rendezvous listens on the coordinator's port + 1
+
+
+def rendezvous(setup: Setup) -> None:
+    """Wait until all P processes are there, within ``setup.timeout`` seconds, before JAX's
+    coordinator starts: process 0 listens on the coordinator's port + 1 and answers when every
+    other process has said its index; they connect until it answers. ValueError (one line) for a
+    process that does not come in time (JAX's own wait for a missing process ends the process with
+    SIGABRT and a C++ stack trace)."""
+    import socket
+
+    host, _, port = setup.coordinator.rpartition(":")
+    address = (host.strip("[]") or "127.0.0.1", int(port) + RENDEZVOUS_OFFSET)
+    deadline = time.monotonic() + setup.timeout
+    n = setup.num_processes
+    if setup.process_id == 0:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as server:
+            server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                server.bind(("", address[1]))
+            except OSError as err:
+                raise ValueError(f"process 0 cannot listen on port {address[1]} (the coordinator's "
+                                 f"port + 1) for the run's rendezvous: {err.strerror}") from None
+            server.listen(n)
+            peers, seen = [], set()
+            try:
+                while len(seen) < n - 1:
+                    server.settimeout(max(0.01, deadline - time.monotonic()))
+                    try:
+                        conn, _ = server.accept()
+                    except TimeoutError:
+                        missing = sorted(set(range(1, n)) - seen)
+                        raise ValueError(f"process(es) {', '.join(map(str, missing))} of {n} did not "
+                                         f"join the run at {setup.coordinator} within {setup.timeout} s "
+                                         "(start every process, or raise --timeout)") from None
+                    conn.settimeout(5)
+                    try:
+                        seen.add(int(conn.recv(16).decode().strip()))
+                        peers.append(conn)
+                    except (OSError, ValueError):
+                        conn.close()
+                for conn in peers:
+                    with contextlib.suppress(OSError):
+                        conn.sendall(b"go\n")
+            finally:
+                for conn in peers:
+                    conn.close()
+        return
+    while True:
+        try:
+            with socket.create_connection(address, timeout=max(0.01, deadline - time.monotonic())) as c:
+                c.sendall(f"{setup.process_id}\n".encode())
+                c.settimeout(max(0.01, deadline - time.monotonic()))
+                if c.recv(16).startswith(b"go"):
+                    return
+        except OSError:
+            pass
+        if time.monotonic() > deadline:
+            raise ValueError(f"process {setup.process_id} could not reach process 0 of the run at "
+                             f"{setup.coordinator} within {setup.timeout} s (is it started?)")
+        time.sleep(0.2)
 
 
 def _port_in_use(address: str) -> str:

@@ -47,9 +47,18 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A port that is free, and so is the next one (the run's rendezvous)."""
+    for _ in range(100):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+            with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as after:
+                try:
+                    after.bind(("127.0.0.1", port + 1))
+                except OSError:
+                    continue
+        return port
+    raise OSError("no two free ports in a row on 127.0.0.1")
 
 
 def _train_args(p: argparse.ArgumentParser, rest: list[str]) -> list[str]:

@@ -259,3 +259,17 @@ def test_a_killed_launcher_takes_its_workers_with_it(tmp_path):
         alive = [p for p in alive if os.path.exists(f"/proc/{p}") and
                  open(f"/proc/{p}/stat").read().split()[2] != "Z"]
     assert not alive, f"workers {alive} outlived their launcher"
+
+
+@pytest.mark.parametrize("process_id,message", [
+    (0, "process(es) 1 of 2 did not join the run"),
+    (1, "could not reach process 0 of the run"),
+])
+def test_a_process_whose_peer_never_comes_ends_with_one_line(tmp_path, process_id, message):
+    from pi2jax.launch import _free_port
+
+    run = command("pi2jax.train", "--task", "phantom_viapoint", "--updates", "1", "--no-plots",
+                  "--out", str(tmp_path / "run"), "--coordinator", f"127.0.0.1:{_free_port()}",
+                  "--num-processes", "2", "--process-id", str(process_id), "--timeout", "3")
+    assert run.returncode == 2 and message in one_line(run.stderr)
+    assert not (tmp_path / "run").exists()
