@@ -193,8 +193,14 @@ def tables(results: dict) -> str:
         cells = []
         for k in names:
             t = timed(r["timing"], k)
-            cells.append("" if t is None else f"{t[0]:.1f}" if k == "nominal" else f"{t[0]:.1f} ({t[1]:.2f}x)")
-        lines.append(f"| time per update [ms], one learner, side by side | {' | '.join(cells)} |")
+            if k == "nominal":  # every measurement's own nominal, the earliest first
+                runs = [r["timing"].get("earlier") or {}, r["timing"]]
+                cells.append(" / ".join(f"{m['ms_per_update']['nominal']:.1f}" for m in runs
+                                        if "ms_per_update" in m))
+            else:
+                cells.append("" if t is None else f"{t[0]:.1f} ({t[1]:.2f}x)")
+        lines.append(f"| time per update [ms], one learner; each ratio to the nominal timed beside it "
+                     f"| {' | '.join(cells)} |")
         for name in counts[0]:
             cells = [f"{c[name]}/{n}" for c in counts]
             lines.append(f"| {name}: policies that succeed | {' | '.join(cells)} |")
