@@ -237,7 +237,7 @@ def main(argv=None) -> int:
 def _summary_cost(path) -> tuple[float | None, str]:
     """The final MJX cost of the run's ``summary.json`` beside the policy, or (None, why not: "" when
     there is no such file). An optional side file: a malformed one is a warning, never an error."""
-    from pi2jax.files import safe_paths
+    from pi2jax.base import safe_paths
 
     if not os.path.lexists(path):
         return None, ""

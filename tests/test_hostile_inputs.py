@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from pi2jax.files import rundir, safe_paths
+from pi2jax.base import safe_paths
+from pi2jax.files import rundir
 
 ROOT = Path(__file__).resolve().parent.parent
 POLICY = ROOT / "docs" / "phantom_viapoint" / "policy.npz"
@@ -273,3 +274,14 @@ def test_a_process_whose_peer_never_comes_ends_with_one_line(tmp_path, process_i
                   "--num-processes", "2", "--process-id", str(process_id), "--timeout", "3")
     assert run.returncode == 2 and message in one_line(run.stderr)
     assert not (tmp_path / "run").exists()
+
+
+def test_an_mjcf_path_that_is_a_special_file_is_one_line(tmp_path):
+    from pi2jax.physics import model_source
+
+    fifo = tmp_path / "robot.xml"
+    os.mkfifo(fifo)
+    for source in (fifo, "/dev/zero", tmp_path):
+        with pytest.raises(ValueError, match="not a regular file"):
+            model_source.open_model(source)
+    assert model_source.open_model("<mujoco/>").nq == 0  # MJCF text is not a path

@@ -28,7 +28,8 @@ import jax
 import numpy as np
 
 from pi2jax.base.tree_paths import path_parts
-from pi2jax.files import npy_entries, rundir, safe_paths
+from pi2jax.base import safe_paths
+from pi2jax.files import npy_entries, rundir
 
 FILE = "checkpoint.npz"
 FORMAT = 3  # meta "format"; a checkpoint without one is of the first format (its meta holds "rows")

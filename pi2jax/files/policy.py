@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pi2jax.files import npy_entries, safe_paths
+from pi2jax.base import safe_paths
+from pi2jax.files import npy_entries
 
 REQUIRED = ("task", "joint_names", "dt", "q_d", "qd_d", "kp", "kd", "model_sha256")
 # The loader's limits.

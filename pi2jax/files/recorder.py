@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pi2jax.files import checkpoint, rundir, safe_paths
+from pi2jax.base import safe_paths
+from pi2jax.files import checkpoint, rundir
 
 
 def row(update, rollouts, cost, components, n_failed, skipped, wall) -> dict:

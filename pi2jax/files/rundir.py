@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from pi2jax.base.writable import check_writable  # noqa: F401  a run directory's check
-from pi2jax.files.safe_paths import open_for_writing
+from pi2jax.base.safe_paths import open_for_writing
 
 LOCK = ".lock"
 READ_ONLY = (errno.EACCES, errno.EPERM, errno.EROFS)

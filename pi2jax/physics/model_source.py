@@ -8,9 +8,14 @@ engine, replay, the exported policy's SHA-256) goes through here.
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 import mujoco
+
+from pi2jax.base import safe_paths
+
+MAX_MJCF_BYTES = 64 * safe_paths.MiB  # an MJCF file (its meshes and includes are MuJoCo's to read)
 
 
 def is_xml_text(source) -> bool:
@@ -29,8 +34,16 @@ def _first_line(err: Exception) -> str:
     return (text[:197] + "...") if len(text) > 200 else text or type(err).__name__
 
 
+def _check_file(source) -> None:
+    """An MJCF path must be a regular file of bounded size: a FIFO or device is one line, never
+    read."""
+    if not is_xml_text(source) and os.path.lexists(source):  # a missing one: MuJoCo's message
+        safe_paths.check_readable(source, MAX_MJCF_BYTES, "MJCF")
+
+
 def open_model(source) -> mujoco.MjModel:
     """Compile the model; ValueError with one line when it does not load."""
+    _check_file(source)
     try:
         if is_xml_text(source):
             return mujoco.MjModel.from_xml_string(source)
@@ -41,6 +54,7 @@ def open_model(source) -> mujoco.MjModel:
 
 def open_spec(source) -> mujoco.MjSpec:
     """The editable ``MjSpec`` of the model (for the mujoco engine's PD actuators)."""
+    _check_file(source)
     try:
         return mujoco.MjSpec.from_string(source) if is_xml_text(source) else mujoco.MjSpec.from_file(str(source))
     except Exception as err:
@@ -51,5 +65,6 @@ def sha256(source) -> str:
     """SHA-256 of the file's bytes or of the XML text (UTF-8); "" for no model."""
     if not source:
         return ""
+    _check_file(source)
     data = source.encode() if is_xml_text(source) else Path(source).read_bytes()
     return hashlib.sha256(data).hexdigest()
