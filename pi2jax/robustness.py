@@ -104,9 +104,10 @@ def _shifts(dt: float | None) -> list[Perturbation]:
 def model_error_perturbations(task=None) -> list[Perturbation]:
     """One perturbation per kind of MODEL_ERRORS, magnitude and sign ("mass -20%", "delay 2
     steps"); with ``task``, only the kinds that change something in its model."""
+    reaches = (lambda kind: True) if task is None else _reaches(task)
     out = []
     for kind, magnitudes in MODEL_ERRORS.items():
-        if task is not None and not _reaches(task, kind):
+        if not reaches(kind):
             continue
         for m in magnitudes:
             if kind == "delay":
@@ -118,13 +119,14 @@ def model_error_perturbations(task=None) -> list[Perturbation]:
     return out
 
 
-def _reaches(task, kind: str) -> bool:
+def _reaches(task):
+    """kind -> whether it changes something in the task's model (the model opened once)."""
     from pi2jax.physics import model_errors
     from pi2jax.physics.model_source import open_model
 
     m = open_model(task.info.model_file)
     layout = model_errors.Layout.of(m, task.spec.wiring)
-    return model_errors.reaches(m, layout, kind, task.spec.wiring.feedforward)
+    return lambda kind: model_errors.reaches(m, layout, kind, task.spec.wiring.feedforward)
 
 
 def default_perturbations(joint_names, trials: int = TRIALS,

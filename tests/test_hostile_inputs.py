@@ -248,9 +248,18 @@ def test_a_killed_launcher_takes_its_workers_with_it(tmp_path):
     while not (out / "history.csv").exists() and time.monotonic() < deadline:
         time.sleep(0.2)  # the workers are updating
     assert (out / "history.csv").exists()
-    workers = subprocess.run(["pgrep", "-f", "--", f"--out {out}"], capture_output=True, text=True)
-    pids = [int(p) for p in workers.stdout.split() if int(p) != launcher.pid]
-    assert len(pids) >= 2, workers.stdout
+    def running_with(text):  # the processes whose command line holds ``text`` (/proc: no pgrep)
+        found = []
+        for entry in Path("/proc").iterdir():
+            if entry.name.isdigit():
+                try:
+                    found += [int(entry.name)] * (text in (entry / "cmdline").read_bytes())
+                except OSError:
+                    pass
+        return found
+
+    pids = [p for p in running_with(str(out).encode()) if p != launcher.pid]
+    assert len(pids) >= 2, pids
     launcher.send_signal(signal.SIGKILL)
     launcher.wait(timeout=30)
     deadline = time.monotonic() + 120

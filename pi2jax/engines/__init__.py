@@ -31,6 +31,6 @@ def use_engine(task, engine):
         if not (isinstance(cls, type) and issubclass(cls, Engine)):
             raise ValueError(f"{engine!r} is not a pi2jax.engines.base.Engine subclass")
         engine = cls.for_task(task)
-    if task.hyper.randomize != ():
+    if task.hyper.randomize != ():  # a randomised task (model_errors.Ranges): can this engine run it?
         engine.check_randomized(task)
     return task.replace(spec=task.spec.replace(engine=engine))

@@ -1,7 +1,7 @@
 """Randomised roll-outs: learning against many models at once.
 
     task = randomization.randomized(task, mass=0.2, torque=0.1, delay=2)
-    task = randomization.randomized(task, **randomization.parse("mass=0.2,torque=0.1,delay=2"))
+    task = randomization.randomized(task, **error_spec.parse("mass=0.2,torque=0.1,delay=2"))
 
 Each noisy roll-out of a randomised task draws its own model and actuator errors from the update's
 key (:func:`pi2jax.learner.iteration.rollout_errors`); the evaluation roll-out stays nominal. The
@@ -63,14 +63,4 @@ def half_widths(task: Task) -> dict:
     return out | ({"models": task.spec.n_models} if task.spec.n_models > 1 else {})
 
 
-def parse(text: str) -> dict:
-    """``"mass=0.2,torque=0.1,delay=2"`` as {kind: float} (:func:`pi2jax.base.error_spec.parse`)."""
-    return error_spec.parse(text)
-
-
-def spec_text(values: dict) -> str:
-    """The canonical text of {kind: value} (:func:`pi2jax.base.error_spec.text`)."""
-    return error_spec.text(values)
-
-
-__all__ = ["KINDS", "MAX_DELAY", "half_widths", "parse", "randomized", "spec_text"]
+__all__ = ["KINDS", "MAX_DELAY", "half_widths", "randomized"]
