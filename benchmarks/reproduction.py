@@ -35,6 +35,7 @@ import numpy as np
 
 from benchmarks.claims import CLAIMS, local_peak_times, verdict
 from benchmarks.variants import VARIANTS
+from pi2jax import cli
 from pi2jax.tasks import TASKS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -393,8 +394,8 @@ def main(argv=None) -> int:
     names = sorted(TASKS) + sorted(VARIANTS)
     p = argparse.ArgumentParser(prog="python -m benchmarks.reproduction")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=names)
-    p.add_argument("--seeds", type=int, default=10)
-    p.add_argument("--elites", type=int, default=None,
+    p.add_argument("--seeds", type=cli.bounded_int(1, 4096), default=10)
+    p.add_argument("--elites", type=cli.bounded_int(0), default=None,
                    help="pass --elites to every run (an ablation; its results get a suffix)")
     p.add_argument("--out", type=Path, default=Path("runs/reproduction"))
     p.add_argument("--table-only", action="store_true",
@@ -402,7 +403,6 @@ def main(argv=None) -> int:
     p.add_argument("--no-docs", action="store_true", help="do not copy seed 0's files to docs/")
     p.add_argument("--no-write", action="store_true", help="do not write REPRODUCTION.md")
     args = p.parse_args(argv)
-    from pi2jax import cli
 
     cli.setup_cpu(p.prog)  # before JAX starts; a bad environment: one line
     if args.seeds < 2:

@@ -34,6 +34,7 @@ GAIN_ERRORS = (-0.10, 0.10)  # relative, all joints
 JOINT_GAIN_ERROR = -0.10  # relative, one joint at a time
 NOISE_LEVELS = ((0.001, 0.02), (0.003, 0.05))  # (q [rad], qdot [rad/s]) standard deviations
 TRIALS = 10  # noise seeds per noise level
+MAX_TRIALS = 100_000  # --trials at most: each is a roll-out in C, run one after another
 MODEL_ERRORS = {  # kind: magnitudes (relative, each of both signs; the delay in control steps)
     "mass": (0.1, 0.2),
     "joint_damping": (0.5,),
@@ -334,7 +335,7 @@ def parser():
     p.add_argument("--task", default=None,
                    help="the task to run it on (default: the one recorded in the policy, if built in; "
                         "as for python -m pi2jax.replay)")
-    p.add_argument("--trials", type=cli.bounded_int(1), default=TRIALS,
+    p.add_argument("--trials", type=cli.bounded_int(1, MAX_TRIALS), default=TRIALS,
                    help=f"noise seeds per sensor-noise level (default {TRIALS})")
     p.add_argument("--seed", type=cli.bounded_int(0, 2**32 - 1), default=0,
                    help="seed of the sensor noise (default 0)")

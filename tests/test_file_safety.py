@@ -68,7 +68,7 @@ def crafted(tmp_path, name, **members) -> Path:
 N, D = SOURCE["q_d"].shape
 
 MALFORMED = {  # name: (members, what the line says)
-    "kp of one row": ({"kp": np.zeros(D)}, "kp has shape (3,); a policy's kp is (N, D)"),
+    "kp of one row": ({"kp": np.zeros(D)}, "kp has shape (3,) and q_d (1000, 3); a policy's kp is (N, D)"),
     "kp as text": ({"kp": "stiff"}, "kp has shape ()"),
     "kp of integers": ({"kp": SOURCE["kp"].astype(np.int64)}, "kp is of type int64, not floating point"),
     "kp of complex numbers": ({"kp": SOURCE["kp"] + 0j}, "kp is of type complex64, not floating point"),
@@ -76,7 +76,7 @@ MALFORMED = {  # name: (members, what the line says)
     "kp negative": ({"kp": -SOURCE["kp"]}, "kp holds negative gains"),
     "kd infinite": ({"kd": SOURCE["kd"] + np.inf}, "holds non-finite values (in kd)"),
     "dt as text": ({"dt": "0.002"}, "dt is of type <U5, not floating point"),
-    "dt a vector": ({"dt": np.full(3, 0.002)}, "dt has shape (3,); a policy's dt is a scalar"),
+    "dt a vector": ({"dt": np.full(3, 0.002)}, "dt has shape (3,) and q_d (1000, 3); a policy's dt is a scalar"),
     "dt zero": ({"dt": 0.0, "control_rate_hz": np.inf}, "holds non-finite values (in control_rate_hz)"),
     "dt negative": ({"dt": -0.002, "control_rate_hz": -500.0}, "dt must be > 0 s, not -0.002"),
     "dt NaN": ({"dt": np.nan}, "holds non-finite values (in dt)"),
@@ -96,6 +96,13 @@ def test_a_malformed_member_is_one_line_and_exit_2(tmp_path, capsys, case):
     assert replay.main(["--policy", str(path)]) == 2
     err = one_line_error(capsys, replay.PROG)
     assert f"{path}" in err and message in err, err
+
+
+def test_a_large_q_d_is_named_beside_the_member_it_disagrees_with(tmp_path, capsys):
+    path = crafted(tmp_path, "large", q_d=((5592405, 3), "<f8", None))  # 128 MiB of zeros
+    assert replay.main(["--policy", str(path)]) == 2
+    err = one_line_error(capsys, replay.PROG)
+    assert "t has shape (1000,) and q_d (5592405, 3); a policy's t is (N) with N = 5592405" in err
 
 
 @pytest.mark.parametrize("cli", CLIS)

@@ -143,6 +143,37 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_before_compiling(tmp_path, c
     assert not out.exists()
 
 
+def _deep_size(x) -> int:
+    if isinstance(x, dict):
+        return sys.getsizeof(x) + sum(_deep_size(k) + _deep_size(v) for k, v in x.items())
+    return sys.getsizeof(x)
+
+
+def test_what_a_run_keeps_of_every_update_is_bounded_before_compiling(tmp_path, capsys):
+    from pi2jax import train
+    from pi2jax.files import recorder
+    from pi2jax.learner import memory
+    from pi2jax.tasks import make_task
+
+    task = make_task("phantom_switch")
+    components = {k: 1.0 for k in ("gain", "accel", "switch", "limits")}
+    kept = recorder.row(10**9, 40, 1.5, components, 3, 1, 12.34567)
+    assert memory.ROW_BYTES >= _deep_size(kept)  # the estimate covers a real row
+    assert memory.run_bytes(task, 2, 1000) > memory.run_bytes(task, 1, 1000) > \
+        memory.run_bytes(task, 1, 10)
+    with pytest.raises(ValueError, match=r"10000000 updates x 3 learner.* fewer updates"):
+        memory.check_fits(task, 3, updates=10**7, available=10**10)
+    # a task asking for a snapshot at every update keeps them all: counted too
+    many = task.replace_info(snapshots=tuple(range(10**4)))
+    assert memory.run_bytes(many, 1, 10**4) > memory.run_bytes(task, 1, 10**4) + \
+        10**4 * memory.snapshot_floats(task) * memory.BYTES // 2
+    out = tmp_path / "run"
+    assert train.main(["--task", "phantom_viapoint", "--updates", str(10**15), "--out", str(out),
+                       "--no-plots"]) == 2
+    assert "fewer updates or learners" in one_line(capsys.readouterr().err)
+    assert not out.exists()
+
+
 def test_a_signal_after_the_lock_is_taken_leaves_no_directory(tmp_path):
     """A new run stopped during start-up, once its directory and lock exist (compiling, with an
     empty cache): both are removed, as docs/cli.md says."""

@@ -123,7 +123,9 @@ def _check_headers(members: dict, path, shape, for_task: str) -> None:
             sizes = ", ".join(f"{w} = {dims[w]}" for w in dict.fromkeys(want) if w in dims)
             form = (f"({', '.join(want)})" + (f" with {sizes}" if sizes else "")
                     if want else "a scalar")
-            raise _fail(path, f"{name} has shape {m.shape}; a policy's {name} is {form}")
+            said = " (N, D of q_d)" if sizes else ""
+            raise _fail(path, f"{name} has shape {m.shape} and q_d {q}; a policy's {name} is "
+                              f"{form}{said}")
         if kind == "f" and m.dtype.kind != "f":
             raise _fail(path, f"{name} is of type {m.dtype}, not floating point")
         if kind == "U" and (m.dtype.kind != "U" or m.dtype.itemsize > 4 * MAX_CHARS):

@@ -5,7 +5,10 @@ An iteration holds, per roll-out, its plan (Eq. 14, Eqs. 20-22: four (N, D) arra
 evaluation, for every learner. :func:`iteration_bytes` estimates that (float32, with a factor for
 XLA's temporaries), and :func:`check_fits` refuses, in one line, a run that could not fit in the
 machine's memory, before anything is compiled or written (a ``--rollouts 100000000`` would
-otherwise end in an out-of-memory error after start-up).
+otherwise end in an out-of-memory error after start-up). What grows with the updates is counted
+too: the history rows the recorder keeps (one per learner and update) and the snapshots of the
+noiseless roll-out kept for the figures (``TaskInfo.snapshots``), so that ``--updates 10**12``
+is refused at start rather than running out of memory days later.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import os
 
 TEMPORARIES = 3  # XLA's copies and temporaries, over the arrays an iteration returns
 BYTES = 4  # float32
+ROW_BYTES = 2048  # one history row in Python (pi2jax.files.recorder.row): a dict of ~10 numbers
 
 
 def rollout_floats(task) -> int:
@@ -31,6 +35,24 @@ def iteration_bytes(task, n_seeds: int = 1) -> int:
     return TEMPORARIES * BYTES * rows * n_seeds * rollout_floats(task)
 
 
+def snapshot_floats(task) -> int:
+    """Numbers one kept snapshot holds (:func:`pi2jax.files.recorder.snapshot`): q, q_d, kp
+    (N, D), sites (N, n_sites, 3), qpos (N, nq)."""
+    spec = task.spec
+    n, d = spec.dmp.n_steps, spec.dmp.n_dofs
+    return n * (3 * d + 3 * len(spec.wiring.site_ids) + int(task.model.nq))
+
+
+def run_bytes(task, n_seeds: int = 1, updates: int = 0) -> int:
+    """Estimated bytes of a run of ``updates`` updates: one iteration (:func:`iteration_bytes`),
+    the history rows kept ((U + 1) per learner) and the snapshots kept (at most one per wanted
+    update in U, plus the first and last)."""
+    kept = len({u for u in task.info.snapshots if 0 <= u < updates} | {0, updates})
+    return (iteration_bytes(task, n_seeds)
+            + n_seeds * (updates + 1) * ROW_BYTES
+            + n_seeds * kept * BYTES * snapshot_floats(task))
+
+
 def machine_bytes() -> int | None:
     """This machine's physical memory in bytes (None where the system does not say)."""
     try:
@@ -46,13 +68,21 @@ def _size(x: float) -> str:
     return f"{x:.0f} B"
 
 
-def check_fits(task, n_seeds: int = 1, available: int | None = None) -> None:
-    """ValueError (one line) when one iteration of ``n_seeds`` learners of ``task`` needs more
-    than ``available`` bytes (default: this machine's memory)."""
+def check_fits(task, n_seeds: int = 1, available: int | None = None, updates: int = 0) -> None:
+    """ValueError (one line) when ``updates`` updates of ``n_seeds`` learners of ``task`` need
+    more than ``available`` bytes (default: this machine's memory): one iteration's roll-outs,
+    or what the run keeps of every update."""
     available = machine_bytes() if available is None else available
+    if available is None:
+        return
     need = iteration_bytes(task, n_seeds)
-    if available is not None and need > available:
+    if need > available:
         k = task.spec.n_rollouts
         raise ValueError(f"{k} roll-outs per update x {n_seeds} learner(s) of {task.spec.dmp.n_steps} "
                          f"steps need about {_size(need)} of memory, more than this machine's "
                          f"{_size(available)}: use fewer roll-outs or learners")
+    need = run_bytes(task, n_seeds, updates)
+    if need > available:
+        raise ValueError(f"{updates} updates x {n_seeds} learner(s) keep about {_size(need)} of "
+                         f"history and snapshots in memory, more than this machine's "
+                         f"{_size(available)}: use fewer updates or learners")
