@@ -113,3 +113,19 @@ if _COMPILE_LOG:
         with open(f"{_COMPILE_LOG}.{worker}", "a") as f:
             f.write(json.dumps({k: round(v, 2) if isinstance(v, float) else v for k, v in _current.items()}) + "\n")
         _current.clear()
+
+
+DWELL_COMMON = ["--task", "examples.planar_dwell:make_task", "--no-plots"]  # the fast example task
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two finished runs of the example task, seed 0: "three" (3 updates, a checkpoint after
+    each) and "six" (6 updates), made once per module."""
+    from pi2jax import train
+
+    root = tmp_path_factory.mktemp("runs")
+    for name, updates in (("three", 3), ("six", 6)):
+        args = [*DWELL_COMMON, "--updates", str(updates), "--checkpoint-every", "1"]
+        assert train.main([*args, "--out", str(root / name)]) == 0
+    return root

@@ -79,19 +79,8 @@ def temporaries(directory):
     return [p.name for p in directory.rglob(".*") if ".tmp" in p.name]
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """Two finished runs of the example task, seed 0: "three" (3 updates, a checkpoint after
-    each) and "six" (6 updates), made once for the module."""
-    root = tmp_path_factory.mktemp("runs")
-    for name, updates in (("three", 3), ("six", 6)):
-        assert train.main([*COMMON, "--updates", str(updates), "--checkpoint-every", "1",
-                           "--out", str(root / name)]) == 0
-    return root
-
-
 def copy(runs, name, tmp_path, to="run"):
-    shutil.copytree(runs / name, tmp_path / to)
+    shutil.copytree(runs / name, tmp_path / to, symlinks=True)
     return tmp_path / to
 
 

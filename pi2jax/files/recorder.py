@@ -142,7 +142,7 @@ class _History:
 
     def __init__(self, path: Path, header: list[str] | None, end: int):
         self.path, self.header, self.end, self.fd = path, header, end, None
-        self._cut = path.exists() or end > 0
+        self._cut = os.path.lexists(path) or end > 0  # a dangling link too: refused at once
         if self._cut:
             self._open()
 

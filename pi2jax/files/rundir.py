@@ -58,6 +58,7 @@ class Lock:
     def __init__(self, directory, create: bool = False):
         self.directory, self.create, self._fd = Path(directory), create, None
         self._made = False  # whether acquire() made the directory
+        self._found: set[str] = set()  # the names in the directory when the lock was taken
 
     @property
     def path(self) -> Path:
@@ -87,6 +88,7 @@ class Lock:
                            "or use another directory") from None
             if _same_file(fd, self.path):
                 self._fd = fd
+                self._found = {p.name for p in self.directory.iterdir()} - {LOCK}
                 with contextlib.suppress(OSError):  # the process id is only for messages
                     os.ftruncate(fd, 0)
                     os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
@@ -96,10 +98,12 @@ class Lock:
 
     def release(self, tidy: bool = False) -> None:
         """Release the lock. tidy: a run that wrote nothing leaves nothing: when the directory holds
-        only the lock file, the file goes, and the directory too if :meth:`acquire` made it."""
+        only the lock file and what it held when the lock was taken, the file goes, and the
+        directory too if :meth:`acquire` made it."""
         if self._fd is None:
             return
-        alone = tidy and [p.name for p in self.directory.iterdir()] == [LOCK]
+        names = {p.name for p in self.directory.iterdir()} if tidy else set()
+        alone = tidy and LOCK in names and names - {LOCK} <= self._found
         if alone:
             with contextlib.suppress(OSError):
                 self.path.unlink()  # still held: a process that opened it now is refused

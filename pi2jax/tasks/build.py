@@ -32,7 +32,7 @@ from pi2jax.maths import dmp
 from pi2jax.maths import gains as schedules
 from pi2jax.learner.run_config import BOUNDS
 from pi2jax.learner.task import Hyper, Task, TaskInfo, TaskSpec
-from pi2jax.tasks import contract, mjcf
+from pi2jax.tasks import contract, joint_limits, mjcf
 
 FEEDFORWARD = ("none", "bias")  # Model.feedforward: nothing, or the model's bias forces
 
@@ -207,7 +207,9 @@ class Cost:
     (float32 arrays unless integer arrays; names starting with ``w_`` are weights, >= 0).
     components: every name fn returns, step and terminal (None: taken from fn).
     summary_fn(evaluation, hyper, dt) -> {name: float}: the task's success measures (NumPy,
-    outside jit), or None."""
+    outside jit), or None. The task's summary adds the joint-limit measures of
+    :mod:`pi2jax.tasks.joint_limits`, and its "success" also requires the joints inside their
+    ranges."""
 
     fn: Callable
     params: Mapping
@@ -320,7 +322,9 @@ def make(*, name: str, model: Model, motion: Motion, gains: Gains, cost: Cost,
     spec = TaskSpec(dmp=cfg, n_basis_gain=gains.n_basis, n_rollouts=exploration.n_rollouts,
                     n_elite=exploration.n_elite, wiring=wiring, cost_fn=cost.fn,
                     noise_per_step=exploration.noise_per_step)
-    info = TaskInfo(name=name, joint_names=joints, model_file=model.xml, summary_fn=cost.summary_fn)
+    limits = joint_limits.ranges(m, wiring.qpos_idx)
+    summary_fn = joint_limits.WithJointLimits(cost.summary_fn, *limits)
+    info = TaskInfo(name=name, joint_names=joints, model_file=model.xml, summary_fn=summary_fn)
     mjx_model, data = mjcf.start_state(m, wiring, demo[0], model.start_qpos)
     per_joint = lambda x: _f32(np.broadcast_to(np.asarray(x, float), (d,)))  # noqa: E731
     hyper = Hyper(

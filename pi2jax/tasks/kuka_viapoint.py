@@ -24,7 +24,7 @@ from pi2jax.maths import dmp
 from pi2jax.learner.display import ViaPoints
 from pi2jax.physics.robot_files import robot_path
 from pi2jax.learner.task import Task
-from pi2jax.tasks import build, mjcf
+from pi2jax.tasks import build, joint_limits, mjcf
 from pi2jax.tasks.costs import end_effector_acceleration
 
 JOINTS = ("GA1", "GA2", "GA3", "GA4", "GA5", "GA6")
@@ -36,7 +36,7 @@ INITIAL_GAINS = (60.0, 60.0, 60.0, 60.0, 25.0, 6.0)  # Nm/rad
 K_MIN, K_MAX = 2.0, 300.0  # Nm/rad
 SIGMA2_TRAJ, SIGMA2_GAIN, GAMMA = 800.0, 100.0, 0.95
 GRAVITY_COMPENSATION = 1.0  # fraction of the model's gravity torque fed forward (T_ff of Eq. 20)
-LIMIT_MARGIN = 0.01  # rad: closer than this to a joint limit counts as resting on it
+LIMIT_MARGIN = joint_limits.LIMIT_MARGIN  # rad: closer than this to a joint limit counts as resting on it
 
 
 def model_with_gravity_compensation(fraction: float, xml=None) -> str:
@@ -126,8 +126,10 @@ def summary(evaluation, hyper, dt) -> dict:
 def make_task(n_rollouts: int = 4, n_elite: int = 2, n_basis: int = 10, n_basis_gain: int = 10,
               noise_per_step: bool = False, sigma2_traj: float = SIGMA2_TRAJ,
               sigma2_gain: float = SIGMA2_GAIN, gamma: float = GAMMA,
-              gravity_compensation: float = GRAVITY_COMPENSATION, xml=None) -> Task:
-    """gravity_compensation: the fraction of the model's gravity torque fed forward, in [0, 1]."""
+              gravity_compensation: float = GRAVITY_COMPENSATION, k_min: float = K_MIN,
+              xml=None) -> Task:
+    """gravity_compensation: the fraction of the model's gravity torque fed forward, in [0, 1];
+    k_min: K_min of every joint [Nm/rad] (initial gains below it start at it)."""
     dt, n = 0.002, 500
     xml = model_with_gravity_compensation(float(gravity_compensation), xml)
     start, goal = mjcf.keyframe(xml, "start", JOINTS), mjcf.keyframe(xml, "goal", JOINTS)
@@ -136,7 +138,8 @@ def make_task(n_rollouts: int = 4, n_elite: int = 2, n_basis: int = 10, n_basis_
         name="kuka_viapoint",
         model=build.Model(xml, JOINTS, sites=("ee",)),
         motion=build.Motion(dt, demo=np.asarray(dmp.minimum_jerk(start, goal, n, dt).q), n_basis=n_basis),
-        gains=build.Gains(initial=INITIAL_GAINS, k_min=K_MIN, k_max=K_MAX, n_basis=n_basis_gain),
+        gains=build.Gains(initial=tuple(max(float(k), float(k_min)) for k in INITIAL_GAINS),
+                          k_min=float(k_min), k_max=K_MAX, n_basis=n_basis_gain),
         cost=build.Cost(cost, {"via_step": np.int32(via_step), "via_point": VIA_POINT, "w_via": 2000.0,
                                "w_gain": 1.0 / n, "w_acc": 1.0 / n, **_pose_numbers(xml, goal)},
                         components=("via", "gain", "acc"), summary_fn=summary),

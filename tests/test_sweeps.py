@@ -1,0 +1,53 @@
+"""The held-out sweeps (benchmarks.sweeps): its choice rule, and learners that are the CLI's."""
+
+import jax
+import numpy as np
+import pytest
+
+from benchmarks import sweeps
+from pi2jax.learner import iteration as it
+from pi2jax.learner.learning import jit_learn
+
+
+def rows(*pairs):
+    return [{"successes": s, "median_final_cost": c} for s, c in pairs]
+
+
+def test_the_default_is_kept_unless_another_setting_is_clearly_better():
+    assert sweeps.choose(rows((5, 10.0), (5, 9.8), (4, 1.0)), 0) == 0  # 2 % cheaper: noise
+    assert sweeps.choose(rows((5, 10.0), (5, 9.0), (5, 9.4)), 0) == 1  # 10 % cheaper
+    assert sweeps.choose(rows((3, 10.0), (4, 50.0), (4, 40.0)), 0) == 2  # more successes first
+    assert sweeps.choose(rows((3, 1.0), (5, 50.0)), 0) == 1
+    k = [{"successes": 5, "settled": 2, "median_final_cost": 1.0},
+         {"successes": 5, "settled": 5, "median_final_cost": 3.0}]
+    assert sweeps.choose(k, 0, keys=("successes", "settled")) == 1
+
+
+@pytest.fixture(scope="module")
+def dwell():
+    from examples.planar_dwell import make_task
+
+    return make_task(duration=0.7)
+
+
+def test_a_sweep_learner_draws_what_a_single_run_of_its_seed_draws(dwell):
+    other = dwell.with_hyper(sigma2={"traj": 100.0, "gain": 4.0}, gamma=0.9)
+    final, metrics = sweeps.train(dwell, [dwell.hyper, other.hyper], 2, 10, 3)
+    for c, task in enumerate((dwell, other)):
+        for s in range(2):
+            state, _, history = jit_learn(task, it.init(task), jax.random.PRNGKey(10 + s), n_updates=3)
+            alone = it.evaluate(task, state.theta)
+            b = 2 * c + s
+            np.testing.assert_allclose(metrics.cost[b], history.cost, rtol=1e-5)
+            np.testing.assert_allclose(final.cost[b], alone.cost, rtol=1e-5)
+    assert not np.allclose(metrics.cost[0], metrics.cost[2])  # the settings were used
+
+
+def test_results_are_strict_json(dwell, tmp_path):
+    final, metrics = sweeps.train(dwell, [dwell.hyper], 2, 10, 2)
+    per = sweeps.seed_results(dwell, [dwell.hyper], final, metrics, 2, keep_plan=True)
+    row = sweeps._row({"sigma2_traj": 1.0}, per[0], 10)
+    row["per_seed"][0]["summary"]["odd"] = float("nan")
+    sweeps._write(tmp_path / "r.json", {"rows": [row]})
+    text = (tmp_path / "r.json").read_text()
+    assert "NaN" not in text and '"plan"' not in text and '"odd": null' in text
