@@ -64,6 +64,19 @@ def _longest_failure_after_success(success) -> float:
     return float(longest)
 
 
+def _failures_after_success(success) -> float:
+    """Failed evaluations after the first success (inf: never succeeded)."""
+    success = np.asarray(success, bool)
+    first = np.flatnonzero(success)
+    return float(np.sum(~success[first[0]:])) if first.size else float("inf")
+
+
+def _at_first_success(cost, success) -> float:
+    """cost at the first successful update over cost at update 0 (inf: never succeeded)."""
+    first = np.flatnonzero(np.asarray(success, bool))
+    return float(cost[first[0]] / cost[0]) if first.size else float("inf")
+
+
 def _early_peak(cost_gain, last=10) -> float:
     """Largest gain cost in updates 1..last over the initial one."""
     return float(np.max(cost_gain[1:last + 1]) / cost_gain[0])
@@ -86,6 +99,50 @@ def local_peak_times(kp, dt) -> list[np.ndarray]:
                 up = False
         out.append(np.asarray(peaks))
     return out
+
+
+PROMINENCE = 0.1  # a local gain peak that counts: this share of the joint's peak above its K_min
+
+
+def prominent_peak_times(kp, dt, k_min, prominence: float = PROMINENCE) -> list[np.ndarray]:
+    """Per joint, the times [s] of the local maxima of kp: (N, D) that stand out: each rises above
+    the higher of the lowest gains between it and the next higher gain on either side (or the
+    schedule's end) by at least ``prominence`` times (the joint's largest gain - k_min (D,))."""
+    kp = np.asarray(kp, float)
+    k_min = np.broadcast_to(np.asarray(k_min, float), (kp.shape[1],))
+    out = []
+    for j, times in enumerate(local_peak_times(kp, dt)):
+        x = kp[:, j]
+        need = prominence * max(float(x.max() - k_min[j]), 1e-12)
+        kept = []
+        for t in times:
+            i = round(t / dt)
+            left = x[:i + 1][::-1]
+            higher = np.flatnonzero(left > x[i])
+            left_min = left[:higher[0]].min() if higher.size else left.min()
+            right = x[i:]
+            higher = np.flatnonzero(right > x[i])
+            right_min = right[:higher[0]].min() if higher.size else right.min()
+            if x[i] - max(left_min, right_min) >= need:
+                kept.append(t)
+        out.append(np.asarray(kept))
+    return out
+
+
+def schedules_alike(kp_a, kp_b, r_min: float = 0.8, flat: float = 1e-3) -> float:
+    """How many joints' gain schedules kp_a, kp_b: (N, D) have the same shape: a correlation over
+    time of at least ``r_min``; a joint flat in both (a spread below ``flat`` of its mean) counts
+    as alike, flat in one alone as not."""
+    a, b = np.asarray(kp_a, float), np.asarray(kp_b, float)
+    n = 0
+    for j in range(a.shape[1]):
+        fa = a[:, j].std() < flat * max(abs(a[:, j].mean()), 1e-12)
+        fb = b[:, j].std() < flat * max(abs(b[:, j].mean()), 1e-12)
+        if fa or fb:
+            n += fa and fb
+        else:
+            n += np.corrcoef(a[:, j], b[:, j])[0, 1] >= r_min
+    return float(n)
 
 
 def joints_peaking_in(c, key, windows) -> float | None:
@@ -118,6 +175,8 @@ PHANTOM_VIAPOINT = (
     Claim("5.1.3", "passes the joint-space via-points with small error after less than 20 updates",
           "sum of the 3 via-point errors at update 20 [rad]", "< 0.03 (3 x 10 mrad)",
           lambda h, s, c: h["cost_via"][20] / VIA_WEIGHT, lambda v: v < 0.03),
+    Claim("5.1.3", "(the same, by the largest error)", "largest via-point error at update 20 [rad]",
+          "< 0.01", lambda h, s, c: c.get("via_error_max_update_20"), lambda v: v < 0.01),
     Claim("5.1.3", "small remaining via-point error after 100 updates",
           "largest via-point error after 100 updates [rad]", "< 0.01",
           lambda h, s, c: max(s[f"via_error_{j}"] for j in PHANTOM_JOINTS), lambda v: v < 0.01),
@@ -130,6 +189,11 @@ PHANTOM_VIAPOINT = (
           "through its intermediate point", "joints with a local gain peak within 0.2 s of their "
           "via-point (of 3)", "3",
           lambda h, s, c: joints_peaking_in(c, "kp_local_peaks_s",
+                                            [(t - 0.2, t + 0.2) for t in (0.4, 0.8, 1.2)]),
+          lambda v: v == 3),
+    Claim("5.1.3", "(the same, peaks of at least 10 % prominence)", "joints with a prominent "
+          "local gain peak within 0.2 s of their via-point (of 3)", "3",
+          lambda h, s, c: joints_peaking_in(c, "kp_prominent_peaks_s",
                                             [(t - 0.2, t + 0.2) for t in (0.4, 0.8, 1.2)]),
           lambda v: v == 3),
     Claim("5.1.3", "(the same, for each joint's largest gain)", "joints whose largest gain lies "
@@ -155,6 +219,10 @@ KUKA_VIAPOINT = (
           "before t = 0.5 s (of 6)", ">= 4",
           lambda h, s, c: joints_peaking_in(c, "kp_local_peaks_s", [(0.25, 0.5)] * 6),
           lambda v: v >= 4),
+    Claim("5.1.3", "(the same, peaks of at least 10 % prominence)", "joints with a prominent local "
+          "gain peak in the 0.25 s before t = 0.5 s (of 6)", ">= 4",
+          lambda h, s, c: joints_peaking_in(c, "kp_prominent_peaks_s", [(0.25, 0.5)] * 6),
+          lambda v: v >= 4),
     Claim("5.1.3", "(the same, for each joint's largest gain)", "joints whose largest gain lies in "
           "the 0.25 s before t = 0.5 s (of 6)", ">= 4",
           lambda h, s, c: s["joints_peaking_0.25s_before_via"], lambda v: v >= 4),
@@ -169,8 +237,8 @@ KUKA_VIAPOINT = (
     Claim("5.1.3", "especially at the intermediate goal", "rank of GA2 by gain at t = 0.5 s", "1",
           lambda h, s, c: _gain_rank(s, "kp_at_via", "GA2"), lambda v: v == 1),
     Claim("5.1.3", "after 30 updates the basic shape of the gain schedule has been determined",
-          "(the summary keeps no schedule of update 30)", "-", lambda h, s, c: None,
-          lambda v: False),
+          "joints whose update-30 schedule correlates with the final one, r >= 0.8 (of 6)", ">= 4",
+          lambda h, s, c: c.get("joints_shaped_by_update_30"), lambda v: v >= 4),
     Claim("5.1.3", "two phases: first the via-point is learned, then PI² lowers the gains as much "
           "as the task permits", "gain cost at update 100 over update 30", "< 1",
           lambda h, s, c: h["cost_gain"][100] / h["cost_gain"][30], lambda v: v < 1.0),
@@ -227,6 +295,12 @@ CBI_DOOR = (
     Claim("5.2.3", "first phase: the task is achieved in the first few updates",
           "first update whose evaluation reaches psi_max", "<= 10",
           lambda h, s, c: _first(h["cost_door"] <= 1e-6), lambda v: v <= 10),
+    Claim("5.2.3", "(first phase: the total cost falls while the gains rise)",
+          "total cost at the first opening over the initial", "< 1",
+          lambda h, s, c: _at_first_success(h["cost"], h["cost_door"] <= 1e-6), lambda v: v < 1),
+    Claim("5.2.3", "(and the gain cost rises)", "gain cost at the first opening over the initial",
+          "> 1", lambda h, s, c: _at_first_success(h["cost_gain"], h["cost_door"] <= 1e-6),
+          lambda v: v > 1),
     Claim("5.2.3", "the cost due to the gains increases dramatically in the first few updates "
           "(Fig. 11, log scale)", "largest gain cost in updates 1-10 over the initial", ">= 2",
           lambda h, s, c: _early_peak(h["cost_gain"]), lambda v: v >= 2.0),
@@ -246,6 +320,9 @@ CBI_DOOR = (
           "thanks to the elites", "longest run of failed evaluations after the first success",
           "<= 1", lambda h, s, c: _longest_failure_after_success(h["cost_door"] <= 1e-6),
           lambda v: v <= 1),
+    Claim("5.2.3", "(spikes occur: the gains are sometimes lowered too much)",
+          "failed evaluations after the first success", ">= 1",
+          lambda h, s, c: _failures_after_success(h["cost_door"] <= 1e-6), lambda v: v >= 1),
     _succeeds_in_c("C replay reaches psi_max (1/0)"),
 )
 

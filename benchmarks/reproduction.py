@@ -33,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.claims import CLAIMS, local_peak_times, verdict
+from benchmarks.claims import (CLAIMS, VIA_WEIGHT, local_peak_times, prominent_peak_times,
+                               schedules_alike, verdict)
 from benchmarks.variants import VARIANTS
 from pi2jax import cli
 from pi2jax.tasks import TASKS
@@ -96,9 +97,53 @@ def policy_arrays(policy_path: Path) -> list[np.ndarray]:
 
 
 def policy_numbers(task, arrays) -> dict:
-    """What the claims read from the policy itself: each joint's local gain peaks [s]."""
-    peaks = local_peak_times(arrays[2], task.spec.dmp.dt)
-    return {"kp_local_peaks_s": [t.tolist() for t in peaks]}
+    """What the claims read from the policy itself: each joint's local gain peaks [s], all of
+    them and those of at least ``claims.PROMINENCE`` prominence."""
+    dt = task.spec.dmp.dt
+    peaks = local_peak_times(arrays[2], dt)
+    prominent = prominent_peak_times(arrays[2], dt, np.asarray(task.hyper.k_min))
+    return {"kp_local_peaks_s": [t.tolist() for t in peaks],
+            "kp_prominent_peaks_s": [t.tolist() for t in prominent]}
+
+
+def kept_snapshot(seed_dir: Path, update: int) -> dict | None:
+    """The evaluation kept at ``update`` ({"q", "kp", ...} (N, D)) in a run's checkpoint: seed_0's
+    own, or learner s of the batch run whose directory holds ``seed_dir`` (``seed_<seed>``);
+    None when it kept none there."""
+    own = seed_dir / "checkpoint.npz"
+    if own.is_file():
+        path, prefix = own, f"snap_{update}_"
+    else:
+        from pi2jax.files import checkpoint
+
+        path = seed_dir.parent / "checkpoint.npz"
+        if not path.is_file():
+            return None
+        meta = checkpoint.read_meta(seed_dir.parent)
+        learner = int(seed_dir.name.split("_")[1]) - int(meta["config"]["seed"])
+        prefix = f"snap{learner}_{update}_"
+    with np.load(path) as z:
+        fields = {k[len(prefix):]: z[k] for k in z.files if k.startswith(prefix)}
+    return fields or None
+
+
+def snapshot_numbers(task, seed_dir: Path, final_kp) -> dict:
+    """What the claims read from the kept snapshots: the Phantom's largest via-point error at
+    update 20 [rad], and how many joints' update-30 gain schedules have the final one's shape
+    (``claims.schedules_alike``)."""
+    out = {}
+    c = task.hyper.cost
+    snap20 = kept_snapshot(seed_dir, 20) if "via_joint" in c else None
+    if snap20 is not None:
+        q = snap20["q"]
+        out["via_error_max_update_20"] = float(max(
+            abs(q[int(s), int(j)] - float(v))
+            for s, j, v in zip(np.asarray(c["via_step"]), np.asarray(c["via_joint"]),
+                               np.asarray(c["via_target"]))))
+    snap30 = kept_snapshot(seed_dir, 30)
+    if snap30 is not None:
+        out["joints_shaped_by_update_30"] = schedules_alike(snap30["kp"], final_kp)
+    return out
 
 
 def hold_checks(task, arrays) -> dict:
@@ -131,14 +176,15 @@ def hold_checks(task, arrays) -> dict:
 
 def seed_checks(task, policy_path: Path) -> tuple[dict, list[dict]]:
     """One seed's policy in MuJoCo C: what the claims read of it (success of the plain replay,
-    local gain peaks, the KUKA's hold) and its robustness rows (``pi2jax.robustness.evaluate``,
-    ROBUSTNESS_TRIALS noise seeds a level; the first row is the plain replay)."""
+    local gain peaks, the KUKA's hold, the kept snapshots' numbers) and its robustness rows
+    (``pi2jax.robustness.evaluate``, ROBUSTNESS_TRIALS noise seeds a level; the first row is the
+    plain replay)."""
     from pi2jax import robustness
 
     arrays = policy_arrays(policy_path)
     rows = robustness.evaluate(task, arrays, trials=ROBUSTNESS_TRIALS)
     c = {"success": rows[0]["success"][0], **policy_numbers(task, arrays),
-         **hold_checks(task, arrays)}
+         **hold_checks(task, arrays), **snapshot_numbers(task, policy_path.parent, arrays[2])}
     return c, rows
 
 
@@ -292,6 +338,32 @@ COMPARISONS = {
 }
 
 
+NOISE_VARIANTS = {task: f"{task}_noise_per_step_scaled" for task in TASKS}
+
+
+def noise_table() -> str | None:
+    """Markdown: per task, noise per roll-out (the default) against noise per time step (its
+    variances scaled, ``benchmarks.variants.effective_steps``): the seeds whose policy succeeds in
+    MuJoCo C, and the paper's claims by verdict; None until every run's results are in."""
+    pairs = [(t, _load(t), _load(v)) for t, v in NOISE_VARIANTS.items()]
+    if any(a is None or b is None for _, a, b in pairs):
+        return None
+    words = ("reproduced", "partly", "not reproduced")
+
+    def cells(r):
+        in_c = r["claims"][-1]
+        paper = [sum(c["verdict"] == w and c["section"] != "ours" for c in r["claims"])
+                 for w in words]
+        return f"{in_c['seeds_meeting']}/{in_c['seeds']}", ", ".join(map(str, paper))
+
+    lines = ["| task | per roll-out: succeed in C | claims reproduced, partly, not | "
+             "per time step: succeed in C | claims reproduced, partly, not |",
+             "| --- | ---: | ---: | ---: | ---: |"]
+    for task, a, b in pairs:
+        lines.append(f"| `{task}` | {' | '.join(cells(a))} | {' | '.join(cells(b))} |")
+    return "\n".join(lines)
+
+
 def _numbers(values: list) -> list:
     return [float(v) if isinstance(v, str) else v for v in values]  # "inf" -> inf
 
@@ -357,16 +429,64 @@ def summary_table() -> str:
     return "\n".join(lines)
 
 
+VERDICT_WORDS = {"reproduced": "Reproduced", "partly": "Partly (at least half the seeds)",
+                 "not reproduced": "Not reproduced (fewer than half)", "not tested": "Not tested"}
+
+
+def summary_words() -> str:
+    """Markdown: the claims of the summary table in words, by verdict, each with the seeds that
+    meet it: written from the results, so that a rerun cannot contradict its own tables."""
+    lines = []
+    for verdict_, title in VERDICT_WORDS.items():
+        items = []
+        for task in TASKS:
+            r = _load(task)
+            if r is None:
+                continue
+            for c in r["claims"]:
+                if c["verdict"] != verdict_:
+                    continue
+                what = c["paper"].strip("()")
+                seeds = "" if verdict_ == "not tested" else \
+                    f" ({c['seeds_meeting']} of {c['seeds']} seeds)"
+                ours = " (ours)" if c["section"] == "ours" else ""
+                items.append(f"`{task}`{ours}: {what}{seeds}")
+        if items:
+            lines.append(f"- **{title}:**")
+            lines.extend(f"  - {item}" for item in items)
+    return "\n".join(lines)
+
+
 def draw_seed_curves(task: str, dirs: list[Path]) -> Path:
     """docs/<task>/learning_curve_seeds.png: every seed's evaluation cost, their median and
     interquartile band (``pi2jax.figures.plots.learning_curve_seeds``)."""
     from pi2jax.figures import plots
 
-    costs = np.array([_history(d)["cost"] for d in dirs])  # (S, U + 1)
+    histories = [_history(d) for d in dirs]
+    costs = np.array([h["cost"] for h in histories])  # (S, U + 1)
     path = ROOT / "docs" / task / "learning_curve_seeds.png"
     plots.learning_curve_seeds(np.arange(costs.shape[1]), costs, path,
-                               title=f"{task}: {len(dirs)} seeds")
+                               title=f"{task}: {len(dirs)} seeds",
+                               panel=SEED_PANELS[task](histories) if task in SEED_PANELS else None)
     return path
+
+
+def _via(histories, scale=1.0):
+    return np.array([scale * h["cost_via"] / VIA_WEIGHT for h in histories])
+
+
+SEED_PANELS = {  # the quantity a task's claims about the updates read, beside its total cost
+    "phantom_viapoint": lambda hs: plots_panel("sum of the via-point errors", "error [rad]",
+                                               _via(hs), 0.03, 20),
+    "kuka_viapoint": lambda hs: plots_panel("via-point distance", "distance [cm]",
+                                            _via(hs, 100.0), 1.0, 30),
+}
+
+
+def plots_panel(*args):
+    from pi2jax.figures import plots
+
+    return plots.SeedPanel(*args)
 
 
 def copy_docs(task: str, run: Path) -> None:
@@ -450,6 +570,7 @@ def main(argv=None) -> int:
             draw_seed_curves(name, dirs)
     if not args.no_write:
         write_tables("summary", summary_table())
+        write_tables("summary-words", summary_words())
         phantom = _load("phantom_viapoint")
         if phantom is not None:
             write_tables("phantom_viapoint", compact_table(phantom), ROOT / "README.md")
@@ -457,6 +578,9 @@ def main(argv=None) -> int:
             table = compare_table(keys)
             if table is not None:
                 write_tables(marker, table)
+        table = noise_table()
+        if table is not None:
+            write_tables("compare-noise", table)
     return 0
 
 

@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -247,12 +246,9 @@ def _git_state() -> str:
 
 
 def _machine() -> dict:
-    import jax
-    import mujoco
+    from benchmarks.reproduction import machine
 
-    return {"machine": platform.processor() or platform.machine(), "cpus": __import__("os").cpu_count(),
-            "python": platform.python_version(), "jax": jax.__version__,
-            "mujoco": mujoco.__version__, "commit": _git_state()}
+    return {**machine(), "commit": _git_state()}
 
 
 def _plain(x):

@@ -125,3 +125,58 @@ VARIANTS |= {f.__name__: f for f in (
     phantom_switch_paper_noise, phantom_switch_paper_noise_relative, cbi_door_paper_noise,
     cbi_door_paper_noise_relative, cbi_door_wide_trajectory_noise, phantom_switch_margin,
     phantom_switch_noise_per_step, phantom_switch_8_rollouts)}
+
+
+# Noise per time step (Table 1's epsilon_t) on every task, its variance scaled so that each basis
+# weight's update receives the exploration it receives with noise per roll-out.
+
+
+def effective_steps(activations) -> float:
+    """The median, over basis weights, of the number of independent per-step draws the update of
+    a weight averages: (sum a)^2 / sum a^2 with a_i = (N - i) w_{j,t_i}, the weights of Table 1's
+    time average. activations: (N, B) w_{j,t_i}. With noise per time step of variance
+    sigma^2 * effective_steps, the time-averaged noise of a weight's update has the variance
+    sigma^2 that one draw per roll-out gives it."""
+    import numpy as np
+
+    w = np.asarray(activations, float)
+    a = (w.shape[0] - np.arange(w.shape[0]))[:, None] * w
+    return float(np.median(a.sum(axis=0) ** 2 / (a ** 2).sum(axis=0)))
+
+
+def _noise_per_step_scaled(name: str, overrides: dict):
+    from pi2jax.learner import plans
+    from pi2jax.maths import dmp
+    from pi2jax.tasks import make_task
+
+    base = make_task(name)
+    spec, sigma2 = base.spec, base.hyper.sigma2
+    traj = float(sigma2["traj"]) * effective_steps(dmp.dmp_basis(spec.dmp).w)
+    gain = float(sigma2["gain"]) * effective_steps(plans.gain_basis(base).w)
+    task = make_task(name, noise_per_step=True, sigma2_traj=traj, sigma2_gain=gain, **overrides)
+    return _renamed(task, f"{name}_noise_per_step_scaled")
+
+
+def phantom_viapoint_noise_per_step_scaled(**overrides):
+    """The Phantom with noise per time step, its variances times each group's effective steps."""
+    return _noise_per_step_scaled("phantom_viapoint", overrides)
+
+
+def kuka_viapoint_noise_per_step_scaled(**overrides):
+    """The KUKA with noise per time step, its variances times each group's effective steps."""
+    return _noise_per_step_scaled("kuka_viapoint", overrides)
+
+
+def phantom_switch_noise_per_step_scaled(**overrides):
+    """The switch with noise per time step, its variances times each group's effective steps."""
+    return _noise_per_step_scaled("phantom_switch", overrides)
+
+
+def cbi_door_noise_per_step_scaled(**overrides):
+    """The door with noise per time step, its variances times each group's effective steps."""
+    return _noise_per_step_scaled("cbi_door", overrides)
+
+
+VARIANTS |= {f.__name__: f for f in (
+    phantom_viapoint_noise_per_step_scaled, kuka_viapoint_noise_per_step_scaled,
+    phantom_switch_noise_per_step_scaled, cbi_door_noise_per_step_scaled)}

@@ -180,6 +180,26 @@ def test_learning_curve_over_seeds(tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ValueError, match="costs must be"):
         plots.learning_curve_seeds(np.arange(4), costs, path)
+    panel = plots.SeedPanel("via-point distance", "distance [cm]", costs / 10, 1.0, 1)
+    fig = plots.learning_curve_seeds(np.arange(3), costs, path, panel=panel)
+    assert len(fig.axes) == 3 and fig.axes[2].get_title() == "via-point distance"
+    assert _lines(fig, "criterion")[0].get_ydata()[0] == 1.0
+    assert _lines(fig, "claim's update")[0].get_xdata()[0] == 1
+    with pytest.raises(ValueError, match="panel.values must be"):
+        plots.learning_curve_seeds(np.arange(3), costs, path, panel=panel._replace(values=costs[:2]))
+
+
+def test_a_joints_own_mark_is_drawn_in_its_panels_alone(tmp_path, t, snapshots):
+    d = snapshots[0].q.shape[1]
+    marks = [plots.TimeMark("via-point time", 0.3, None, 0), ("via-point time", 0.6, None, 1),
+             plots.TimeMark("lever moves (update 100)", 0.5, "thick")]
+    names = [f"j{i}" for i in range(d)]
+    fig = plots.trajectories(t, snapshots, tmp_path / "traj.png", joint_names=names, marks=marks)
+    own = {round(float(ln.get_xdata()[0]), 3) for ln in _lines(fig, "via-point time")}
+    assert own == {0.3, 0.6} and len(_lines(fig, "via-point time")) == 2 * 2  # angle + gain panel
+    assert len(_lines(fig, "lever moves (update 100)")) == 2 * d
+    fig = plots.gain_schedules(t, snapshots, tmp_path / "gains.png", joint_names=names, marks=marks)
+    assert len(_lines(fig, "via-point time")) == 2
 
 
 # --------------------------------------------------------------------------- readability

@@ -164,3 +164,46 @@ def test_local_gain_peaks_count_a_plateau_once_and_not_a_rising_end():
     c = {"kp_local_peaks_s": [p.tolist() for p in peaks]}
     assert claims.joints_peaking_in(c, "kp_local_peaks_s", [(0.9, 1.1), (0.0, 1.0)]) == 1.0
     assert claims.joints_peaking_in({}, "kp_local_peaks_s", [(0, 1)] * 2) is None
+
+
+def test_only_prominent_gain_peaks_count_with_a_prominence():
+    t = np.linspace(0, 1, 201)
+    big = 10 + 50 * np.exp(-((t - 0.3) / 0.05) ** 2)  # a peak 50 above K_min = 10
+    bump = big + 2 * np.exp(-((t - 0.7) / 0.02) ** 2)  # and a bump of 2 (4 % of 50)
+    kp = np.stack([bump, big + 10 * np.exp(-((t - 0.7) / 0.02) ** 2)], axis=1)  # (N, 2)
+    dt = t[1]
+    plain = claims.local_peak_times(kp, dt)
+    strong = claims.prominent_peak_times(kp, dt, k_min=10.0)
+    assert len(plain[0]) == 2 and len(plain[1]) == 2
+    np.testing.assert_allclose(strong[0], [0.3], atol=dt)  # the bump does not count
+    np.testing.assert_allclose(strong[1], [0.3, 0.7], atol=dt)  # a 20 % one does
+
+
+def test_gain_schedules_alike_by_their_correlation():
+    t = np.linspace(0, 1, 100)[:, None]
+    a = np.hstack([np.sin(3 * t), np.full_like(t, 2.0), t])
+    b = np.hstack([2 * np.sin(3 * t) + 1, np.full_like(t, 5.0), np.full_like(t, 3.0)])
+    assert claims.schedules_alike(a, b) == 2.0  # a scaled copy; both flat; flat in one only
+    assert claims.schedules_alike(a, -b) == 1.0
+
+
+def dwell_kept_at_1(**overrides):
+    """The example task keeping its evaluation of update 1 (a snapshot) in the checkpoint."""
+    from examples.planar_dwell import make_task
+
+    return make_task(**overrides).replace_info(snapshots=(0, 1))
+
+
+def test_snapshots_are_read_from_a_single_and_a_batched_run(tmp_path):
+    from benchmarks import reproduction
+    from pi2jax import train
+
+    common = ["--task", "test_reproduction:dwell_kept_at_1", "--no-plots", "--updates", "3"]
+    assert train.main([*common, "--seed", "4", "--out", str(tmp_path / "one")]) == 0
+    assert train.main([*common, "--seed", "3", "--seeds", "2", "--out", str(tmp_path / "b")]) == 0
+    one = reproduction.kept_snapshot(tmp_path / "one", 1)
+    third = reproduction.kept_snapshot(tmp_path / "b" / "seed_3", 1)
+    fourth = reproduction.kept_snapshot(tmp_path / "b" / "seed_4", 1)
+    np.testing.assert_allclose(fourth["kp"], one["kp"], rtol=1e-5)  # learner 1 of the batch: seed 4
+    assert not np.allclose(third["kp"], one["kp"])
+    assert reproduction.kept_snapshot(tmp_path / "one", 2) is None

@@ -116,8 +116,8 @@ def test_lever_moves_either_way_and_via_point_marks(switch_task, door_task):
     assert run_figures._via_marks([ViaPoints(times=(0.5,))]) == [("via-point", 0.5, None)]
     per_joint = ViaPoints(times=np.array([10, 20]) * DT, joints=np.array([0, 1]),
                           angles=np.array([0.1, 0.2]))
-    assert run_figures._via_marks([per_joint]) == [("via-point times", 10 * DT, None),
-                                             ("via-point times", 20 * DT, None)]
+    assert run_figures._via_marks([per_joint]) == [("via-point time", 10 * DT, None, 0),
+                                             ("via-point time", 20 * DT, None, 1)]
     assert run_figures._joint_via_points([per_joint]) == [(0, 0.1, 0.1), (1, 0.2, 0.2)]
     named = ViaPoints(times=(0.1,), label="touch")
     assert run_figures._via_marks([per_joint, named])[-1] == ("touch", 0.1, None)

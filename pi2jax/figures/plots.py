@@ -132,11 +132,14 @@ class TimeMark(NamedTuple):
         t: time [s].
         style: ``None`` for an event of the task (grey, dotted), or the snapshot style of
             the roll-out the event belongs to (dash-dotted, in that style's colour).
+        joint: the one joint whose panels show it (a joint's own via-point time), or
+            ``None`` for every panel.
     """
 
     label: str
     t: float
     style: str | None = None
+    joint: int | None = None
 
 
 # --------------------------------------------------------------------------- helpers
@@ -210,12 +213,13 @@ def _marks(marks: Sequence[TimeMark]) -> list[TimeMark]:
     """Validate the time marks: a list of TimeMark with float t."""
     out = []
     for k, m in enumerate(marks):
-        if len(m) != 3 and len(m) != 2:
-            raise ValueError(f"marks[{k}] must be (label, t[, style]), got {m!r}")
+        if not 2 <= len(m) <= 4:
+            raise ValueError(f"marks[{k}] must be (label, t[, style[, joint]]), got {m!r}")
         mark = TimeMark(*m)
         if mark.style is not None:
             _style(f"marks[{k}]", mark.style)
-        out.append(mark._replace(label=str(mark.label), t=float(mark.t)))
+        joint = None if mark.joint is None else int(mark.joint)
+        out.append(mark._replace(label=str(mark.label), t=float(mark.t), joint=joint))
     return out
 
 
@@ -284,9 +288,12 @@ def _mark_style(style: str | None) -> dict:
                 zorder=MARK_ZORDER)
 
 
-def _draw_marks(ax, marks: Sequence[TimeMark]) -> None:
+def _draw_marks(ax, marks: Sequence[TimeMark], j: int | None = None) -> None:
+    """The marks of joint j's panel (those of every joint, and j's own), or of a panel of no
+    joint (j None: every mark)."""
     for m in marks:
-        ax.axvline(m.t, gid=m.label, **_mark_style(m.style))
+        if j is None or m.joint is None or m.joint == j:
+            ax.axvline(m.t, gid=m.label, **_mark_style(m.style))
 
 
 def _draw_limits(ax, limit: tuple[float, float] | None, data: np.ndarray) -> bool:
@@ -309,8 +316,8 @@ def _snapshot_handles(styles_labels, reference: bool = False, via: bool = False,
     handles = [Line2D([], [], label=label, **_style(label, style))
                for label, style in styles_labels]
     if reference:
-        handles.append(Line2D([], [], label="reference $q_d$ (faint)",
-                              **_reference_style(STYLES["thick"])))
+        seen_in_legend = {**_reference_style(STYLES["thick"]), "alpha": 0.75, "linewidth": 2.5}
+        handles.append(Line2D([], [], label="reference $q_d$ (faint)", **seen_in_legend))
     if via:
         handles.append(Line2D([], [], label="via-point", **VIA_POINT_STYLE))
     seen = set()
@@ -458,8 +465,39 @@ def learning_curve(history: Mapping[str, np.ndarray], path: str | os.PathLike, *
     return fig
 
 
+class SeedPanel(NamedTuple):
+    """A third panel of :func:`learning_curve_seeds`: another quantity over the updates.
+
+    Attributes:
+        title: the panel's title, e.g. ``"via-point distance"``.
+        ylabel: its axis label with the unit.
+        values: (S, U) the quantity per seed and update.
+        threshold: a horizontal line (a claim's criterion), or None.
+        at_update: a vertical line (the update a claim is about), or None.
+    """
+
+    title: str
+    ylabel: str
+    values: np.ndarray
+    threshold: float | None = None
+    at_update: int | None = None
+
+
+def _seed_band(ax, xs, c, pos=lambda v: v) -> None:
+    """Each seed thin, the median and the interquartile band of c: (S, U)."""
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an update where every seed failed
+        q25, q50, q75 = np.nanpercentile(c, [25, 50, 75], axis=0)
+    for row in c:
+        ax.plot(xs, pos(row), color="0.75", linewidth=0.6)
+    ax.fill_between(xs, pos(q25), pos(q75), color="C0", alpha=0.3, linewidth=0,
+                    label="interquartile range")
+    ax.plot(xs, pos(q50), color="C0", linewidth=1.8, label=f"median of {c.shape[0]} seeds")
+
+
 def learning_curve_seeds(updates: np.ndarray, costs: np.ndarray, path: str | os.PathLike, *,
-                         title: str = "", seeds: Sequence[int] | None = None) -> Figure:
+                         title: str = "", seeds: Sequence[int] | None = None,
+                         panel: SeedPanel | None = None) -> Figure:
     """Learning curve of S independent learners: median and interquartile band over seeds,
     each seed thin.
 
@@ -470,6 +508,7 @@ def learning_curve_seeds(updates: np.ndarray, costs: np.ndarray, path: str | os.
         path: output PNG file.
         title: optional figure title.
         seeds: (S,) the seeds, for the legend (default 0..S-1).
+        panel: a third panel of another quantity (the one a claim is about), or None.
 
     Returns:
         The saved and closed figure.
@@ -484,19 +523,26 @@ def learning_curve_seeds(updates: np.ndarray, costs: np.ndarray, path: str | os.
             f"costs must be (S, U) with U = len(updates) = {xs.shape[0]} > 0, got {c.shape}")
     c = np.where(np.isfinite(c), c, np.nan)
     seeds = list(range(c.shape[0])) if seeds is None else list(seeds)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # an update where every seed failed
-        q25, q50, q75 = np.nanpercentile(c, [25, 50, 75], axis=0)
-    with _figure(path, 2 * COLUMN_WIDTH_IN + 1, ROW_HEIGHT_IN + 0.5) as fig:
-        axes = fig.subplots(1, 2, sharex=True)
+    if panel is not None and np.shape(panel.values) != c.shape:
+        raise ValueError(f"panel.values must be (S, U) = {c.shape}, got {np.shape(panel.values)}")
+    n_panels = 2 if panel is None else 3
+    with _figure(path, n_panels * COLUMN_WIDTH_IN + 1, ROW_HEIGHT_IN + 0.5) as fig:
+        axes = fig.subplots(1, n_panels, sharex=True)
+        if panel is not None:
+            ax = axes[2]
+            v = np.asarray(panel.values, float)
+            _seed_band(ax, xs, np.where(np.isfinite(v), v, np.nan))
+            if panel.threshold is not None:
+                ax.axhline(panel.threshold, gid="criterion", **EVENT_STYLE)
+            if panel.at_update is not None:
+                ax.axvline(panel.at_update, gid="claim's update", **EVENT_STYLE)
+            ax.set_title(panel.title)
+            ax.set_xlabel(X_LABELS["update"])
+            ax.set_ylabel(panel.ylabel)
+            ax.grid(True, which="major", alpha=0.3)
         for ax, log in zip(axes, (False, True)):
             pos = _positive if log else (lambda v: v)
-            for row in c:
-                ax.plot(xs, pos(row), color="0.75", linewidth=0.6)
-            ax.fill_between(xs, pos(q25), pos(q75), color="C0", alpha=0.3, linewidth=0,
-                            label="interquartile range")
-            ax.plot(xs, pos(q50), color="C0", linewidth=1.8,
-                    label=f"median of {c.shape[0]} seeds")
+            _seed_band(ax, xs, c, pos)
             if log:
                 ax.set_yscale("log")
             ax.set_title("total cost (log)" if log else "total cost (linear)")
@@ -518,7 +564,7 @@ def _draw_gains(ax, t, snapshots, arrays, j, marks=()) -> None:
     """Gain schedules kp[:, j] (N,) of every snapshot, the final one lowest."""
     for snap, arr in _by_zorder(snapshots, arrays):
         ax.plot(t, arr["kp"][:, j], gid=snap.label, **STYLES[snap.style])
-    _draw_marks(ax, marks)
+    _draw_marks(ax, marks, j)
     ax.grid(True, alpha=0.3)
 
 
@@ -532,7 +578,7 @@ def _draw_angles(ax, t, snapshots, arrays, j, vias, limit, marks) -> bool:
     for jv, tv, qv in vias:
         if jv == j:
             ax.plot([tv], [qv], **VIA_POINT_STYLE)
-    _draw_marks(ax, marks)
+    _draw_marks(ax, marks, j)
     data = np.concatenate([np.concatenate([a["q"][:, j], a["q_d"][:, j]]) for a in arrays])
     ax.grid(True, alpha=0.3)
     return _draw_limits(ax, limit, data)

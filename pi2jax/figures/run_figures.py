@@ -55,7 +55,7 @@ def write_figures(out, task, rows, snapshots) -> dict[Path, Figure]:
     obj = next(iter(_declared(info, ObjectAngle)), None)
     angles = _object_angles(obj, snapshots) if obj else {}
     onsets = _onset_marks(obj, angles, styles, dt) if obj else []
-    marks = _via_marks(vias) + onsets
+    marks = _via_marks(vias) + onsets[-1:]  # the joint panels: the last snapshot's onset alone
     if "trajectories" in info.figures:
         path = out / "trajectories.png"
         figs[path] = trajectories(t, snaps, path, joint_names=info.joint_names,
@@ -110,7 +110,11 @@ def _via_marks(vias) -> list:
     marks = []
     for v in vias:
         label = v.label or ("via-point" if len(v.times) == 1 else "via-point times")
-        marks += [(label, t, None) for t in v.times]
+        if v.joints:  # joint i's via-point at times[i]: its own panels only
+            label = v.label or "via-point time"
+            marks += [(label, t, None, j) for j, t in zip(v.joints, v.times)]
+        else:
+            marks += [(label, t, None) for t in v.times]
     return marks
 
 

@@ -84,4 +84,4 @@ def make_task(n_rollouts: int = 4, n_elite: int = 0, n_basis: int = 10, n_basis_
                                       noise_per_step=noise_per_step),
     )
     vias = ViaPoints(times=via_step * dt, joints=(0, 1, 2), angles=VIA_TARGETS)  # joint i: times[i]
-    return task.replace_info(display=(vias,))
+    return task.replace_info(display=(vias,), snapshots=(0, 20))  # the claim: via-points by update 20

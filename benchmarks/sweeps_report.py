@@ -1,0 +1,127 @@
+"""docs/sweeps.md from the sweeps' results (``python -m benchmarks.sweeps --report``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks import sweeps
+
+INTRO = """# Settings chosen on held-out seeds
+
+Every exploration setting the reproduction uses, and the KUKA's K_min, was chosen by
+`python -m benchmarks.sweeps` on seeds {first}-{last}, which the reproduction (seeds 0-9) never uses,
+by rules written in `benchmarks/sweeps.py` that are not the paper's claims:
+
+1. the most held-out seeds whose final policy succeeds (the task's own success measure, with every
+   joint inside its range);
+2. then the lowest median final cost;
+3. the task's current setting is kept unless a candidate has more successes, or as many and a median
+   final cost more than {margin:.0f} % lower.
+
+The exploration sweep has two stages: the variances (trajectory weights x 1/4, 1, 4 and gain
+weights x 1/4, 1, 4 of the task's own; gains x 1/16 to 16 where the trajectory is not learned), at
+the task's γ; then γ, at the variances stage 1 chose. K_min (the KUKA) is chosen by the most
+successes, then the most seeds whose arm comes to rest at its goal in the 10 s hold, then the
+lowest median final cost.
+
+```bash
+python -m benchmarks.sweeps            # every task's exploration (benchmarks/results/sweeps/)
+python -m benchmarks.sweeps --k-min    # the KUKA's K_min, with and without the feed-forward
+python -m benchmarks.sweeps --report   # this file, from those results
+```
+
+Each setting trains {seeds} learners for {updates} updates; all settings of a stage run as one
+compiled, vmapped function. "final cost" is the noiseless evaluation after the last update;
+"succeed" counts the seeds whose final evaluation succeeds. ✔ marks the task's setting before the
+sweep, ★ the setting chosen.
+"""
+
+
+def _mark(i: int, default: int, chosen: int) -> str:
+    return ("✔" if i == default else "") + ("★" if i == chosen else "")
+
+
+def _g(x) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
+def exploration_section(r: dict) -> str:
+    lines = [f"## `{r['task']}`", "",
+             f"{r['seeds']} seeds from {r['first_seed']}, {r['updates']} updates; "
+             f"{r['wall_s']:.0f} s on {r.get('processor', r['machine'])} ({r['cpus']} CPUs), jax {r['jax']}, "
+             f"mujoco {r['mujoco']}.", ""]
+    own = [i for i, row in enumerate(r["stage2"])
+           if all(abs(row[k] - v) <= 1e-6 * max(abs(v), 1.0) for k, v in r["default"].items())]
+    for stage, default, chosen in (("stage1", r["stage1_default"], r["stage1_chosen"]),
+                                   ("stage2", own[0] if own else -1, r["stage2_chosen"])):
+        label = "variances" if stage == "stage1" else "γ (row 1: stage 1's choice)"
+        lines += [f"Stage {stage[-1]}, {label}:", "",
+                  "| | σ² trajectory | σ² gains | γ | succeed | median final cost | range |",
+                  "| --- | ---: | ---: | ---: | ---: | ---: | --- |"]
+        for i, row in enumerate(r[stage]):
+            costs = [s["final_cost"] for s in row["per_seed"] if s["final_cost"] is not None]
+            span = f"{min(costs):.4g}-{max(costs):.4g}" if costs else "-"
+            lines.append(f"| {_mark(i, default, chosen)} | {_g(row['sigma2_traj'])} | "
+                         f"{_g(row['sigma2_gain'])} | {_g(row['gamma'])} | "
+                         f"{row['successes']}/{row['seeds']} | {_g(row['median_final_cost'])} | "
+                         f"{span} |")
+        lines.append("")
+    d, c = r["default"], r["chosen"]
+    same = all(abs(d[k] - c[k]) <= 1e-6 * max(abs(d[k]), 1.0) for k in d)
+    lines.append("Chosen: the task's own setting, kept." if same else
+                 f"Chosen: σ² trajectory {_g(c['sigma2_traj'])}, gains {_g(c['sigma2_gain'])}, "
+                 f"γ {_g(c['gamma'])} (before: {_g(d['sigma2_traj'])}, {_g(d['sigma2_gain'])}, "
+                 f"{_g(d['gamma'])}).")
+    return "\n".join(lines)
+
+
+def _median(seeds, key):
+    v = [s[key] for s in seeds if s.get(key) is not None]
+    return float(np.median(v)) if v else None
+
+
+def k_min_section(r: dict) -> str:
+    lines = ["## `kuka_viapoint`: K_min", "",
+             f"{r['seeds']} seeds from {r['first_seed']}, {r['updates']} updates, the task's "
+             f"exploration; {r['wall_s']:.0f} s on {r.get('processor', r['machine'])} ({r['cpus']} CPUs). "
+             "Per setting, medians over the seeds: the time any joint is within 0.01 rad of a "
+             "limit (MJX evaluation), GA2's rank and ratio to the next joint by mean gain, the "
+             "via-point distance at update 30, and how many seeds' arms come to rest at the goal "
+             "within the 10 s hold (C replay).", "",
+             "| | K_min [Nm/rad] | feed-forward | succeed | at rest | time at a limit [s] | "
+             "GA2 rank | GA2 ratio | via-point at 30 [cm] | within 1 cm at 30 | "
+             "median final cost |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for i, row in enumerate(r["rows"]):
+        seeds = row["per_seed"]
+        within = sum(s["via_cm_update_30"] < 1 for s in seeds)
+        at_limit = _median([s["summary"] for s in seeds], "time_at_joint_limit_s")
+        lines.append(f"| {_mark(i, r['default'], r['chosen'])} | {row['k_min']:g} | "
+                     f"{row['gravity_compensation']:g} | {row['successes']}/{row['seeds']} | "
+                     f"{row['settled']}/{row['seeds']} | {_g(at_limit)} | "
+                     f"{_g(_median(seeds, 'ga2_rank'))} | {_g(_median(seeds, 'ga2_ratio'))} | "
+                     f"{_g(_median(seeds, 'via_cm_update_30'))} | {within}/{row['seeds']} | "
+                     f"{_g(row['median_final_cost'])} |")
+    chosen = r["rows"][r["chosen"]]
+    lines += ["", f"Chosen: K_min = {chosen['k_min']:g} Nm/rad with feed-forward "
+                  f"{chosen['gravity_compensation']:g}."]
+    return "\n".join(lines)
+
+
+def write(results: Path, doc: Path) -> None:
+    found = {p.stem: json.loads(p.read_text()) for p in sorted(Path(results).glob("*.json"))}
+    tasks = [found[t] for t in sweeps.TASK_NAMES if t in found]
+    if not tasks and "kuka_viapoint_k_min" not in found:
+        raise SystemExit(f"no sweep results in {results}: run python -m benchmarks.sweeps first")
+    first = tasks[0] if tasks else found["kuka_viapoint_k_min"]
+    parts = [INTRO.format(first=first["first_seed"],
+                          last=first["first_seed"] + first["seeds"] - 1,
+                          margin=100 * sweeps.KEEP_MARGIN, seeds=first["seeds"],
+                          updates=first["updates"])]
+    parts += [exploration_section(r) for r in tasks]
+    if "kuka_viapoint_k_min" in found:
+        parts.append(k_min_section(found["kuka_viapoint_k_min"]))
+    doc.write_text("\n\n".join(parts) + "\n")
