@@ -115,23 +115,48 @@ KNOWN_XLA_FLAGS = ("xla_cpu_use_fusion_emitters", "xla_backend_optimization_leve
                    "xla_dump_to", "xla_dump_hlo_as_text")
 
 
-def backend_problem() -> str | None:
-    """Why JAX's backend cannot start with this environment's ``JAX_PLATFORMS`` and ``XLA_FLAGS``
-    (one line), or None once it has started. An XLA flag outside KNOWN_XLA_FLAGS is tried in a
-    child process first (about a second), as XLA aborts a process on a flag it does not know."""
-    import os
-    import re
+def _platform_hint(platforms: str) -> str:
+    return ("; JAX_PLATFORMS names a platform this installation cannot start: unset it or set it "
+            "to cpu") if platforms else ""
+
+
+def _probe_in_child() -> str | None:
+    """The last line a child process with this environment prints when ``jax.devices()`` fails
+    there, or None when it starts."""
     import subprocess
 
+    probe = subprocess.run([sys.executable, "-c", "import jax; jax.devices()"], capture_output=True,
+                           text=True, timeout=300)
+    if probe.returncode == 0:
+        return None
+    last = [line for line in probe.stderr.strip().splitlines() if line.strip()]
+    return last[-1].split("] ", 1)[-1] if last else f"exit status {probe.returncode}"
+
+
+def backend_problem(in_child: bool = False) -> str | None:
+    """Why JAX's backend cannot start with this environment's ``JAX_PLATFORMS`` and ``XLA_FLAGS``
+    (one line), or None once it has started. An XLA flag outside KNOWN_XLA_FLAGS is tried in a
+    child process first (about a second), as XLA aborts a process on a flag it does not know.
+    in_child: try everything in a child process and start nothing here (a process whose backend
+    must start later, after ``jax.distributed.initialize``; the launcher, before its workers)."""
+    import os
+    import re
+
     flags = os.environ.get("XLA_FLAGS", "")
+    platforms = os.environ.get("JAX_PLATFORMS", "")
     names = re.findall(r"--([A-Za-z0-9_]+)", flags)
-    if any(n not in KNOWN_XLA_FLAGS for n in names):
-        probe = subprocess.run([sys.executable, "-c", "import jax; jax.devices()"], capture_output=True,
-                               text=True, timeout=300)
-        if probe.returncode != 0:
-            last = [line for line in probe.stderr.strip().splitlines() if line.strip()]
-            why = last[-1].split("] ", 1)[-1] if last else f"exit status {probe.returncode}"
+    unknown = any(n not in KNOWN_XLA_FLAGS for n in names)
+    if in_child and not unknown and platforms.strip().lower() in ("", "cpu"):
+        return None  # the CPU always starts: no child (a second) on a distributed run's start
+    if in_child or unknown:
+        why = _probe_in_child()
+        if why is not None and unknown:
             return f"JAX cannot start with XLA_FLAGS={flags!r}: {why}"
+        if why is not None:
+            return f"JAX cannot start its backend (JAX_PLATFORMS={platforms!r}): {why}" \
+                   f"{_platform_hint(platforms)}"
+        if in_child:
+            return None
     try:
         import jax
 
@@ -139,10 +164,8 @@ def backend_problem() -> str | None:
     except Exception as err:  # an unknown or absent platform: RuntimeError, AssertionError, ...
         text = str(err).strip()
         why = text.splitlines()[0] if text else type(err).__name__
-        platforms = os.environ.get("JAX_PLATFORMS", "")
-        hint = "; JAX_PLATFORMS names a platform this installation cannot start: unset it or set it " \
-               "to cpu" if platforms else ""
-        return f"JAX cannot start its backend (JAX_PLATFORMS={platforms!r}): {why}{hint}"
+        return f"JAX cannot start its backend (JAX_PLATFORMS={platforms!r}): {why}" \
+               f"{_platform_hint(platforms)}"
     return None
 
 

@@ -93,6 +93,10 @@ def main(argv=None) -> int:
     p = parser()
     args = p.parse_args(argv)
     train = _train_args(p, args.train)
+    cli.check_environment(PROG)
+    problem = cli.backend_problem(in_child=True)  # the workers' environment, before any starts
+    if problem is not None:
+        raise SystemExit(cli.error(PROG, problem))
     port = args.port or _free_port()
     env = {**os.environ, "JAX_NUM_CPU_DEVICES": str(args.devices_per_process)}
     extra = ["--timeout", str(args.timeout)] if args.timeout else []

@@ -416,10 +416,10 @@ def _main(argv, signals: _Signals) -> int:
                 raise ValueError("give --resume DIR or --out DIR, not two different directories")
             if not (out / checkpoint.FILE).is_file():
                 raise ValueError(f"{out} holds no checkpoint ({checkpoint.FILE})")
-        distributed.initialize(setup, PROG)  # before JAX starts; nothing without --coordinator
-        problem = cli.backend_problem() if setup is not None else None
-        if problem is not None:
+        problem = cli.backend_problem(in_child=True) if setup is not None else None
+        if problem is not None:  # several processes: tried in a child, before initialize
             raise ValueError(problem)
+        distributed.initialize(setup, PROG)  # before JAX starts; nothing without --coordinator
     except ValueError as err:
         return _error(str(err))
     lock = [distributed.run_lock(out, create=args.resume is None)]  # process 0's alone

@@ -119,8 +119,11 @@ def test_a_summary_is_strict_json():
 ])
 def test_a_platform_or_xla_flag_jax_refuses_is_one_line_and_leaves_nothing(tmp_path, env, message):
     out = tmp_path / "run"
-    for args in (["pi2jax.train", "--task", "phantom_viapoint", "--updates", "1", "--no-plots",
-                  "--out", str(out)], ["pi2jax.replay", "--policy", str(POLICY)]):
+    train = ["--task", "phantom_viapoint", "--updates", "1", "--no-plots", "--out", str(out)]
+    for args in (["pi2jax.train", *train], ["pi2jax.replay", "--policy", str(POLICY)],
+                 ["pi2jax.launch", "--processes", "2", "--", *train],
+                 ["pi2jax.train", *train, "--coordinator", "127.0.0.1:1", "--num-processes", "2",
+                  "--process-id", "1"]):
         run = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True,
                              timeout=300, env={**os.environ, "PYTHONWARNINGS": "ignore", **env})
         assert run.returncode == 2 and message in one_line(run.stderr), run.stderr

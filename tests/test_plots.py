@@ -185,7 +185,7 @@ def test_learning_curve_over_seeds(tmp_path):
     assert len(fig.axes) == 3 and fig.axes[2].get_title() == "via-point distance"
     assert _lines(fig, "criterion")[0].get_ydata()[0] == 1.0
     assert _lines(fig, "claim's update")[0].get_xdata()[0] == 1
-    with pytest.raises(ValueError, match="panel.values must be"):
+    with pytest.raises(ValueError, match=r"panel\.values must be"):
         plots.learning_curve_seeds(np.arange(3), costs, path, panel=panel._replace(values=costs[:2]))
 
 
