@@ -12,7 +12,8 @@ recompiles between candidates). Learner s of a candidate draws what ``python -m 
 Exploration (every task), in two stages around the task's defaults:
 
 1. the variances: trajectory weights x (1/4, 1, 4), gain weights x (1/4, 1, 4) (a task that does
-   not learn its trajectory: gains x (1/16, 1/4, 1, 4, 16)), at the default gamma;
+   not learn its trajectory: gains x (1/16, 1/4, 1, 4, 16)), at the default gamma; where the
+   choice lies on the grid's edge, the grid goes on a step (x 4) that way, at most twice;
 2. gamma in :data:`GAMMAS`, at the variances stage 1 chose.
 
 ``--k-min`` (the KUKA): K_min in :data:`K_MINS` Nm/rad, with the gravity feed-forward and without,
@@ -54,6 +55,7 @@ GAIN_ONLY_FACTORS = (1 / 16, 0.25, 1.0, 4.0, 16.0)
 GAMMAS = (0.95, 0.98, 0.99, 0.995, 0.999)
 K_MINS = (2.0, 5.0, 10.0, 20.0, 40.0)
 KEEP_MARGIN = 0.05
+EXTEND, MAX_EXTENSIONS = 4.0, 2  # a choice on the grid's edge: at most two steps of x 4 beyond it
 VIA_UPDATE = 30  # the KUKA's "via-point after 30 updates"
 
 
@@ -181,6 +183,15 @@ def exploration_sweep(name: str, n_seeds: int, first_seed: int, n_updates: int) 
     rows1 = _measure(task, stage1, n_seeds, first_seed, n_updates)
     i0 = stage1.index(default)
     pick1 = choose(rows1, i0)
+    for _ in range(MAX_EXTENSIONS):  # a choice on the grid's edge: the grid goes on that way
+        more = _beyond(stage1[pick1], trajs, gains)
+        if not more:
+            break
+        stage1 += more
+        rows1 += _measure(task, more, n_seeds, first_seed, n_updates)
+        before, pick1 = pick1, choose(rows1, i0)
+        if pick1 == before:
+            break
     chosen1 = stage1[pick1]
     stage2 = [chosen1] + [{**chosen1, "gamma": _number(g)} for g in GAMMAS
                           if _number(g) != gamma0]
@@ -189,6 +200,21 @@ def exploration_sweep(name: str, n_seeds: int, first_seed: int, n_updates: int) 
     return {"task": name, "default": default, "stage1": rows1, "stage1_default": i0,
             "stage1_chosen": pick1, "stage2": rows2, "stage2_chosen": pick2,
             "chosen": {k: rows2[pick2][k] for k in ("sigma2_traj", "sigma2_gain", "gamma")}}
+
+
+def _beyond(chosen: dict, trajs: list, gains: list) -> list[dict]:
+    """Settings one grid step (x 4) past ``chosen`` where it lies on the edge of the variances
+    swept so far (``trajs``, ``gains``, extended in place); [] when it lies inside."""
+    steps = {}
+    for key, values in (("sigma2_traj", trajs), ("sigma2_gain", gains)):
+        if len(values) > 1 and chosen[key] in (min(values), max(values)):
+            step = _number(chosen[key] * (EXTEND if chosen[key] == max(values) else 1 / EXTEND))
+            values.append(step)
+            steps[key] = step
+    if not steps:
+        return []
+    changes = [{k: v} for k, v in steps.items()] + ([steps] if len(steps) == 2 else [])
+    return [{**chosen, **c} for c in changes]
 
 
 def _measure(task, settings: list[dict], n_seeds: int, first_seed: int, n_updates: int):

@@ -51,3 +51,16 @@ def test_results_are_strict_json(dwell, tmp_path):
     sweeps._write(tmp_path / "r.json", {"rows": [row]})
     text = (tmp_path / "r.json").read_text()
     assert "NaN" not in text and '"plan"' not in text and '"odd": null' in text
+
+
+def test_a_choice_on_the_grids_edge_extends_the_grid_that_way():
+    trajs, gains = [50.0, 200.0, 800.0], [1.0, 4.0, 16.0]
+    inside = {"sigma2_traj": 200.0, "sigma2_gain": 4.0, "gamma": 0.9}
+    assert sweeps._beyond(inside, trajs, gains) == []
+    corner = {**inside, "sigma2_traj": 800.0, "sigma2_gain": 1.0}
+    more = sweeps._beyond(corner, trajs, gains)
+    assert more == [{**corner, "sigma2_traj": 3200.0}, {**corner, "sigma2_gain": 0.25},
+                    {**corner, "sigma2_traj": 3200.0, "sigma2_gain": 0.25}]
+    assert trajs[-1] == 3200.0 and gains[-1] == 0.25
+    only_gains = {"sigma2_traj": 0.0, "sigma2_gain": 16.0, "gamma": 0.9}
+    assert sweeps._beyond(only_gains, [0.0], [1.0, 16.0]) == [{**only_gains, "sigma2_gain": 64.0}]
