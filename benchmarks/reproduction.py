@@ -457,6 +457,23 @@ def summary_words() -> str:
     return "\n".join(lines)
 
 
+def robustness_words() -> str:
+    """Markdown: per task, the perturbations under which not every seed's policy always succeeds
+    (from the results, like :func:`summary_words`)."""
+    lines = []
+    for task in TASKS:
+        r = _load(task)
+        if r is None or not r.get("robustness"):
+            continue
+        weak = [f"{p['name']} ({p['seeds_always']} of {p['seeds']})" for p in r["robustness"]
+                if p["seeds_always"] < p["seeds"]]
+        n = r["robustness"][0]["seeds"]
+        said = ", ".join(weak) if weak else "none"
+        lines.append(f"- `{task}`: policies that do not always succeed under {said}; under every "
+                     f"other perturbation all {n} always succeed.")
+    return "\n".join(lines)
+
+
 def draw_seed_curves(task: str, dirs: list[Path]) -> Path:
     """docs/<task>/learning_curve_seeds.png: every seed's evaluation cost, their median and
     interquartile band (``pi2jax.figures.plots.learning_curve_seeds``)."""
@@ -571,6 +588,7 @@ def main(argv=None) -> int:
     if not args.no_write:
         write_tables("summary", summary_table())
         write_tables("summary-words", summary_words())
+        write_tables("robustness-words", robustness_words())
         phantom = _load("phantom_viapoint")
         if phantom is not None:
             write_tables("phantom_viapoint", compact_table(phantom), ROOT / "README.md")

@@ -14,7 +14,8 @@ Exploration (every task), in two stages around the task's defaults:
 1. the variances: trajectory weights x (1/4, 1, 4), gain weights x (1/4, 1, 4) (a task that does
    not learn its trajectory: gains x (1/16, 1/4, 1, 4, 16)), at the default gamma; where the
    choice lies on the grid's edge, the grid goes on a step (x 4) that way, at most twice;
-2. gamma in :data:`GAMMAS`, at the variances stage 1 chose.
+2. gamma in :data:`GAMMAS`, at the variances stage 1 chose; where the fastest decay is chosen,
+   one twice as fast (1 - gamma doubled), at most twice.
 
 ``--k-min`` (the KUKA): K_min in :data:`K_MINS` Nm/rad, with the gravity feed-forward and without,
 at the chosen exploration, with what decides the GA2 claims measured per seed: time at a joint
@@ -197,6 +198,15 @@ def exploration_sweep(name: str, n_seeds: int, first_seed: int, n_updates: int) 
                           if _number(g) != gamma0]
     rows2 = [rows1[pick1]] + _measure(task, stage2[1:], n_seeds, first_seed, n_updates)
     pick2 = choose(rows2, 0)
+    for _ in range(MAX_EXTENSIONS):  # the fastest decay swept chosen: a decay twice as fast
+        g = rows2[pick2]["gamma"]
+        if g > min(r["gamma"] for r in rows2):
+            break
+        faster = {**chosen1, "gamma": _number(1 - 2 * (1 - g))}
+        rows2 += _measure(task, [faster], n_seeds, first_seed, n_updates)
+        before, pick2 = pick2, choose(rows2, 0)
+        if pick2 == before:
+            break
     return {"task": name, "default": default, "stage1": rows1, "stage1_default": i0,
             "stage1_chosen": pick1, "stage2": rows2, "stage2_chosen": pick2,
             "chosen": {k: rows2[pick2][k] for k in ("sigma2_traj", "sigma2_gain", "gamma")}}

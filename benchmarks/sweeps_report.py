@@ -24,7 +24,8 @@ by rules written in `benchmarks/sweeps.py` that are not the paper's claims:
 The exploration sweep has two stages: the variances (trajectory weights x 1/4, 1, 4 and gain
 weights x 1/4, 1, 4 of the task's own; gains x 1/16 to 16 where the trajectory is not learned), at
 the task's γ, the grid going on a step of x 4 where the choice lies on its edge (at most twice);
-then γ, at the variances stage 1 chose. K_min (the KUKA) is chosen by the most
+then γ, at the variances stage 1 chose (with a decay twice as fast where the fastest was chosen,
+at most twice). K_min (the KUKA) is chosen by the most
 successes, then the most seeds whose arm comes to rest at its goal in the 10 s hold, then the
 lowest median final cost.
 

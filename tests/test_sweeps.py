@@ -64,3 +64,21 @@ def test_a_choice_on_the_grids_edge_extends_the_grid_that_way():
     assert trajs[-1] == 3200.0 and gains[-1] == 0.25
     only_gains = {"sigma2_traj": 0.0, "sigma2_gain": 16.0, "gamma": 0.9}
     assert sweeps._beyond(only_gains, [0.0], [1.0, 16.0]) == [{**only_gains, "sigma2_gain": 64.0}]
+
+
+def test_the_sweep_extends_its_grids_towards_a_choice_on_their_edge(monkeypatch):
+    """The two stages with a made-up final cost whose best lies past both grids' edges."""
+
+    def measure(task, settings, n_seeds, first_seed, n_updates):
+        return [{**s, "successes": n_seeds, "seeds": n_seeds, "per_seed": [],
+                 "median_final_cost": abs(np.log(s["sigma2_traj"] / 3.0))
+                 + abs(np.log(s["sigma2_gain"] / 0.1)) + 10 * (s["gamma"] - 0.5)}
+                for s in settings]
+
+    monkeypatch.setattr(sweeps, "_measure", measure)
+    r = sweeps.exploration_sweep("phantom_viapoint", 5, 10, 100)  # its own: 200, 4, 0.95
+    trajs = sorted({row["sigma2_traj"] for row in r["stage1"]})
+    assert trajs == [3.125, 12.5, 50.0, 200.0, 800.0]  # two steps past 50
+    assert r["chosen"]["sigma2_traj"] == 3.125 and r["chosen"]["sigma2_gain"] == 0.0625
+    assert [row["gamma"] for row in r["stage2"]][-2:] == [0.9, 0.8]
+    assert r["chosen"]["gamma"] == 0.8
