@@ -161,6 +161,13 @@ def _succeeds_in_c(quantity: str) -> Claim:
                  lambda h, s, c: c.get("success"), lambda v: v == 1)
 
 
+def _inside_ranges() -> Claim:
+    """Our check that every joint stays inside its range (``pi2jax.tasks.joint_limits``)."""
+    return Claim("ours", "(physically sane: every joint inside its range)", "largest excursion past "
+                 "a joint limit, MJX evaluation [rad]", "<= 0.01",
+                 lambda h, s, c: s["joint_limit_excess_rad"], lambda v: v <= 0.01)
+
+
 def _gain_rank(s, prefix, joint) -> float:
     values = [s[f"{prefix}_{j}"] for j in KUKA_JOINTS]
     return float(1 + sorted(values, reverse=True).index(s[f"{prefix}_{joint}"]))
@@ -201,6 +208,7 @@ PHANTOM_VIAPOINT = (
           lambda h, s, c: float(sum(abs(s[f"kp_peak_time_{j}"] - t) <= 0.2
                                     for j, t in zip(PHANTOM_JOINTS, (0.4, 0.8, 1.2)))),
           lambda v: v == 3),
+    _inside_ranges(),
     _succeeds_in_c("C replay: every via-point error < 0.01 rad (1/0)"),
 )
 
@@ -282,6 +290,7 @@ PHANTOM_SWITCH = (
           lambda v: v <= 1),
     Claim("5.2.3", "learning is faster on the real robot than in simulation",
           "(no real robot here)", "-", lambda h, s, c: None, lambda v: False),
+    _inside_ranges(),
     _succeeds_in_c("C replay flips the switch (1/0)"),
 )
 
@@ -323,6 +332,7 @@ CBI_DOOR = (
     Claim("5.2.3", "(spikes occur: the gains are sometimes lowered too much)",
           "failed evaluations after the first success", ">= 1",
           lambda h, s, c: _failures_after_success(h["cost_door"] <= 1e-6), lambda v: v >= 1),
+    _inside_ranges(),
     _succeeds_in_c("C replay reaches psi_max (1/0)"),
 )
 
