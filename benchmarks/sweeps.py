@@ -17,14 +17,17 @@ Exploration (every task), in two stages around the task's defaults:
 2. gamma in :data:`GAMMAS`, at the variances stage 1 chose; where the fastest decay is chosen,
    one twice as fast (1 - gamma doubled), at most twice.
 
+Every sweep starts from :data:`STARTS`, the settings picked by hand before (a rerun sweeps the same
+grid whatever the tasks' defaults are now); the tasks' defaults are what the sweeps chose (a test).
+
 ``--k-min`` (the KUKA): K_min in :data:`K_MINS` Nm/rad, with the gravity feed-forward and without,
-at the chosen exploration, with what decides the GA2 claims measured per seed: time at a joint
+at the task's exploration (the one chosen), with what decides the GA2 claims measured per seed: time at a joint
 limit, the held pose (the final reference and gains held 10 s in MuJoCo C), GA2's rank and ratio by
 mean gain, and the via-point distance at update 30.
 
 How a setting is chosen (:func:`choose`), by criteria that are not the paper's claims: the most
 held-out seeds whose final policy succeeds (the task's own success measure, every joint inside its
-range), then the lowest median final cost. The task's current setting is kept unless a candidate
+range), then the lowest median final cost. The setting the sweep starts from is kept unless a candidate
 has more successes, or as many and a median final cost lower by more than :data:`KEEP_MARGIN`
 (5 %: the spread of five seeds' medians). For K_min the criteria are, in order: the most seeds that
 succeed, the most seeds whose arm comes to rest at its goal during the hold, the lowest median
@@ -58,6 +61,16 @@ K_MINS = (2.0, 5.0, 10.0, 20.0, 40.0)
 KEEP_MARGIN = 0.05
 EXTEND, MAX_EXTENSIONS = 4.0, 2  # a choice on the grid's edge: at most two steps of x 4 beyond it
 VIA_UPDATE = 30  # the KUKA's "via-point after 30 updates"
+# Where each sweep starts: the settings picked by hand before (the "setting in place" of the rule),
+# so that a rerun sweeps the same grid whatever the tasks' defaults are now. The KUKA's exploration
+# was swept at its K_min then, 2 Nm/rad; its K_min is swept at the exploration chosen.
+STARTS = {
+    "phantom_viapoint": {"sigma2_traj": 200.0, "sigma2_gain": 4.0, "gamma": 0.95},
+    "kuka_viapoint": {"sigma2_traj": 800.0, "sigma2_gain": 100.0, "gamma": 0.95, "k_min": 2.0},
+    "phantom_switch": {"sigma2_traj": 0.0, "sigma2_gain": 1.0, "gamma": 0.98},
+    "cbi_door": {"sigma2_traj": 8000.0, "sigma2_gain": 100.0, "gamma": 0.995},
+}
+K_MIN_START = 2.0
 
 
 # ------------------------------------------------------------------------------------------------
@@ -175,7 +188,7 @@ def exploration_sweep(name: str, n_seeds: int, first_seed: int, n_updates: int) 
     """Both stages for task ``name``: {"stage1": rows, "stage2": rows, "default", "chosen"}."""
     from pi2jax.tasks import make_task
 
-    task = make_task(name)
+    task = make_task(name, **STARTS[name])
     default = _setting(task)
     t0, g0, gamma0 = default["sigma2_traj"], default["sigma2_gain"], default["gamma"]
     trajs = [_number(t0 * f) for f in VARIANCE_FACTORS] if t0 > 0 else [0.0]
@@ -265,7 +278,7 @@ def k_min_sweep(n_seeds: int, first_seed: int, n_updates: int) -> dict:
             row = _row({"k_min": k, "gravity_compensation": ff}, seeds, first_seed)
             row["settled"] = int(sum(r["settle_s"] < 10 for r in seeds))
             rows.append(row)
-    default_i = next(i for i, r in enumerate(rows) if r["k_min"] == kuka_viapoint.K_MIN
+    default_i = next(i for i, r in enumerate(rows) if r["k_min"] == K_MIN_START
                      and r["gravity_compensation"] == kuka_viapoint.GRAVITY_COMPENSATION)
     pick = choose(rows, default_i, keys=("successes", "settled"))
     return {"rows": rows, "default": default_i, "chosen": pick}

@@ -18,7 +18,8 @@ by rules written in `benchmarks/sweeps.py` that are not the paper's claims:
 1. the most held-out seeds whose final policy succeeds (the task's own success measure, with every
    joint inside its range);
 2. then the lowest median final cost;
-3. the task's current setting is kept unless a candidate has more successes, or as many and a median
+3. the setting a sweep starts from (the one picked by hand before) is kept unless a candidate has
+   more successes, or as many and a median
    final cost more than {margin:.0f} % lower.
 
 The exploration sweep has two stages: the variances (trajectory weights x 1/4, 1, 4 and gain
@@ -37,9 +38,33 @@ python -m benchmarks.sweeps --report   # this file, from those results
 
 Each setting trains {seeds} learners for {updates} updates; all settings of a stage run as one
 compiled, vmapped function. "final cost" is the noiseless evaluation after the last update;
-"succeed" counts the seeds whose final evaluation succeeds. ✔ marks the task's setting before the
-sweep, ★ the setting chosen.
+"succeed" counts the seeds whose final evaluation succeeds. ✔ marks the setting the sweep starts
+from, ★ the setting chosen, which the task now has by default. Learners batched with other
+settings round float32 differently than the same learners alone, and 100 updates amplify it{twice}
 """
+
+
+def batch_note(exploration: dict | None, k_min: dict | None) -> str:
+    """Where the KUKA's chosen exploration is measured twice (its sweep, and K_min's start), how
+    the two measurements differ."""
+    if exploration is None or k_min is None:
+        return "."
+    c = exploration["chosen"]
+    rows = [r for stage in ("stage1", "stage2") for r in exploration[stage]
+            if all(abs(r[k] - v) <= 1e-6 * max(abs(v), 1.0) for k, v in c.items())]
+    same = [r for r in k_min["rows"] if r["k_min"] == sweeps.K_MIN_START
+            and r["gravity_compensation"] == 1.0]
+    if not rows or not same:
+        return "."
+    a, b = rows[0], same[0]
+    apart = [(x["seed"], x["success"], y["success"]) for x, y in zip(a["per_seed"], b["per_seed"])
+             if x["success"] != y["success"]]
+    what = "; ".join(f"seed {s} succeeds in {'the first' if x else 'the second'} only"
+                     for s, x, _ in apart) or "the same seeds succeed in both"
+    return (f": the KUKA's chosen exploration appears twice below, in its own sweep (batched with "
+            f"other settings) and as K_min = {sweeps.K_MIN_START:g} in the K_min sweep (its "
+            f"{b['seeds']} learners alone), with median final costs {a['median_final_cost']:.4g} and "
+            f"{b['median_final_cost']:.4g}; {what}.")
 
 
 def _mark(i: int, default: int, chosen: int) -> str:
@@ -122,7 +147,9 @@ def write(results: Path, doc: Path) -> None:
     parts = [INTRO.format(first=first["first_seed"],
                           last=first["first_seed"] + first["seeds"] - 1,
                           margin=100 * sweeps.KEEP_MARGIN, seeds=first["seeds"],
-                          updates=first["updates"])]
+                          updates=first["updates"],
+                          twice=batch_note(found.get("kuka_viapoint"),
+                                           found.get("kuka_viapoint_k_min")))]
     parts += [exploration_section(r) for r in tasks]
     if "kuka_viapoint_k_min" in found:
         parts.append(k_min_section(found["kuka_viapoint_k_min"]))

@@ -82,3 +82,25 @@ def test_the_sweep_extends_its_grids_towards_a_choice_on_their_edge(monkeypatch)
     assert r["chosen"]["sigma2_traj"] == 3.125 and r["chosen"]["sigma2_gain"] == 0.0625
     assert [row["gamma"] for row in r["stage2"]][-2:] == [0.9, 0.8]
     assert r["chosen"]["gamma"] == 0.8
+
+
+def test_the_tasks_run_with_what_the_committed_sweeps_chose():
+    import json
+    from pathlib import Path
+
+    from pi2jax.tasks import kuka_viapoint, make_task
+
+    results = Path(sweeps.__file__).parent / "results" / "sweeps"
+    for name in sweeps.TASK_NAMES:
+        r = json.loads((results / f"{name}.json").read_text())
+        start = {k: v for k, v in sweeps.STARTS[name].items() if k != "k_min"}
+        assert r["default"] == pytest.approx(start, rel=1e-6)  # a rerun sweeps the same grid
+        h = make_task(name).hyper
+        now = {"sigma2_traj": float(h.sigma2["traj"]), "sigma2_gain": float(h.sigma2["gain"]),
+               "gamma": float(h.gamma)}
+        assert now == pytest.approx(r["chosen"], rel=1e-6), name
+    k = json.loads((results / "kuka_viapoint_k_min.json").read_text())
+    chosen = k["rows"][k["chosen"]]
+    assert kuka_viapoint.K_MIN == chosen["k_min"]
+    assert kuka_viapoint.GRAVITY_COMPENSATION == chosen["gravity_compensation"]
+    assert k["rows"][k["default"]]["k_min"] == sweeps.K_MIN_START

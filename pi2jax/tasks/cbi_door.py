@@ -25,7 +25,7 @@ DOOR_MOVES = 0.005  # rad: the door counts as moving (pushed past its static fri
 
 # Choices where the paper is silent (REPRODUCTION.md):
 K_MAX = 300.0  # one K_P on all joints stays stable up to ~367 Nm/rad on this model (robots/cbi_door.xml)
-SIGMA2_TRAJ, SIGMA2_GAIN, GAMMA = 8000.0, 100.0, 0.995  # the paper: 10 and 1e-4; scaled to our DMP weights and Nm/rad (REPRODUCTION.md)
+SIGMA2_TRAJ, SIGMA2_GAIN, GAMMA = 8000.0, 100.0, 0.995  # the paper: 10 and 1e-4; ours kept by the held-out sweep (docs/sweeps.md)
 
 
 def cost(record, plan, c, dt):

@@ -33,8 +33,8 @@ VIA_TIME = 0.5  # s
 INITIAL_GAINS = (60.0, 60.0, 60.0, 60.0, 25.0, 6.0)  # Nm/rad
 
 # Choices where the paper is silent (REPRODUCTION.md):
-K_MIN, K_MAX = 2.0, 300.0  # Nm/rad
-SIGMA2_TRAJ, SIGMA2_GAIN, GAMMA = 800.0, 100.0, 0.95
+K_MIN, K_MAX = 40.0, 300.0  # Nm/rad; K_min chosen on held-out seeds (docs/sweeps.md)
+SIGMA2_TRAJ, SIGMA2_GAIN, GAMMA = 200.0, 1600.0, 0.95  # chosen on held-out seeds (docs/sweeps.md)
 GRAVITY_COMPENSATION = 1.0  # fraction of the model's gravity torque fed forward (T_ff of Eq. 20)
 LIMIT_MARGIN = joint_limits.LIMIT_MARGIN  # rad: closer than this to a joint limit counts as resting on it
 

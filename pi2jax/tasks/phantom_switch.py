@@ -25,7 +25,7 @@ LEVER_MOVES = 0.02  # rad: the lever counts as moving (touched and pushed) this 
 # Choices where the paper is silent or gives numbers for another basis (REPRODUCTION.md):
 K_MAX = 30.0
 SIGMA2_TRAJ = 0.0  # the paper learns the gains only
-SIGMA2_GAIN, GAMMA = 1.0, 0.98  # the paper: 1e-4 gamma^n, gamma = 0.98; scaled (REPRODUCTION.md)
+SIGMA2_GAIN, GAMMA = 1.0, 0.98  # the paper: 1e-4 gamma^n, gamma = 0.98; ours kept by the held-out sweep (docs/sweeps.md)
 
 
 def cost(record, plan, c, dt):

@@ -27,7 +27,7 @@ VIA_TARGETS = (-0.2, 0.4, 1.5)  # rad, joint i at VIA_TIMES[i]
 # Choices where the paper is silent (README, "Task settings"):
 K_MIN, K_MAX = 0.5, 30.0  # Nm/rad; K_max well below the ~80 Nm/rad where the 500 Hz PD loses stability
 # xi: critical damping of each joint at the start pose, from the model (tasks.mjcf.critical_xi)
-SIGMA2_TRAJ, SIGMA2_GAIN, GAMMA = 200.0, 4.0, 0.95
+SIGMA2_TRAJ, SIGMA2_GAIN, GAMMA = 50.0, 1.0, 0.95  # chosen on held-out seeds (docs/sweeps.md)
 SUCCESS_RAD = 0.01  # every via-point passed within 10 mrad (0.57 deg)
 
 
