@@ -65,16 +65,18 @@ def _longest_failure_after_success(success) -> float:
 
 
 def _failures_after_success(success) -> float:
-    """Failed evaluations after the first success (inf: never succeeded)."""
+    """Failed evaluations after the first success (NaN, which meets no criterion: never
+    succeeded)."""
     success = np.asarray(success, bool)
     first = np.flatnonzero(success)
-    return float(np.sum(~success[first[0]:])) if first.size else float("inf")
+    return float(np.sum(~success[first[0]:])) if first.size else float("nan")
 
 
 def _at_first_success(cost, success) -> float:
-    """cost at the first successful update over cost at update 0 (inf: never succeeded)."""
+    """cost at the first successful update over cost at update 0 (NaN, which meets no
+    criterion: never succeeded)."""
     first = np.flatnonzero(np.asarray(success, bool))
-    return float(cost[first[0]] / cost[0]) if first.size else float("inf")
+    return float(cost[first[0]] / cost[0]) if first.size else float("nan")
 
 
 def _early_peak(cost_gain, last=10) -> float:
@@ -288,6 +290,9 @@ PHANTOM_SWITCH = (
           "later, thanks to the elites", "longest run of failed evaluations after the first "
           "success", "<= 1", lambda h, s, c: _longest_failure_after_success(h["cost_switch"] == 0),
           lambda v: v <= 1),
+    Claim("5.2.3", "(spikes occur: the gains are sometimes lowered too much)",
+          "failed evaluations after the first success", ">= 1",
+          lambda h, s, c: _failures_after_success(h["cost_switch"] == 0), lambda v: v >= 1),
     Claim("5.2.3", "learning is faster on the real robot than in simulation",
           "(no real robot here)", "-", lambda h, s, c: None, lambda v: False),
     _inside_ranges(),

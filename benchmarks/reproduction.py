@@ -195,6 +195,8 @@ def _value(claim, h, s, c) -> float | None:
         v = claim.value(h, s, c)
     except (KeyError, IndexError):  # an older summary, or a run of fewer than 100 updates
         return None
+    except TypeError:  # a number the run's summary could not give (null: e.g. the lever never moved)
+        return float("nan")
     return None if v is None else float(v)
 
 
@@ -328,7 +330,9 @@ def write_tables(key: str, text: str, path: Path = ROOT / "REPRODUCTION.md") -> 
 
 
 COMPARISONS = {
-    "compare-kuka": ("kuka_viapoint", "kuka_viapoint-elites0", "kuka_viapoint_gravcomp_90",
+    "compare-phantom": ("phantom_viapoint", "phantom_viapoint_earlier_exploration"),
+    "compare-kuka": ("kuka_viapoint", "kuka_viapoint_earlier_settings", "kuka_viapoint-elites0",
+                     "kuka_viapoint_gravcomp_90",
                      "kuka_viapoint_no_feedforward", "kuka_viapoint_no_feedforward-elites0"),
     "compare-switch": ("phantom_switch", "phantom_switch-elites0", "phantom_switch_margin",
                        "phantom_switch_noise_per_step", "phantom_switch_8_rollouts",
@@ -403,9 +407,10 @@ def compare_table(keys) -> str | None:
                          f"{_fmt(c['stats'][0])} ({c['seeds_meeting']}/{c['seeds']})"
                          + _measured_note(c))
         lines.append(f"| {row['quantity']} | " + " | ".join(cells) + " |")
-    for i, row in enumerate(results[0]["robustness"]):
-        cells = [f"{r['robustness'][i]['successes']}/{r['robustness'][i]['trials']}"
+    for row in results[0]["robustness"]:  # a run made before a perturbation existed: "-"
+        found = [next((p for p in r["robustness"] if p["name"] == row["name"]), None)
                  for r in results]
+        cells = ["-" if p is None else f"{p['successes']}/{p['trials']}" for p in found]
         lines.append(f"| robustness, {row['name']}: runs that succeed | "
                      + " | ".join(cells) + " |")
     return "\n".join(lines)

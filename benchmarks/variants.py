@@ -180,3 +180,29 @@ def cbi_door_noise_per_step_scaled(**overrides):
 VARIANTS |= {f.__name__: f for f in (
     phantom_viapoint_noise_per_step_scaled, kuka_viapoint_noise_per_step_scaled,
     phantom_switch_noise_per_step_scaled, cbi_door_noise_per_step_scaled)}
+
+
+# The settings picked by hand before the held-out sweeps (docs/sweeps.md): what the sweeps changed.
+
+
+def phantom_viapoint_earlier_exploration(**overrides):
+    """The Phantom with the exploration picked by hand before the sweep: 200, 4 (Nm/rad)^2, 0.95."""
+    from pi2jax.tasks import phantom_viapoint
+
+    task = phantom_viapoint.make_task(**({"sigma2_traj": 200.0, "sigma2_gain": 4.0, "gamma": 0.95}
+                                         | overrides))
+    return _renamed(task, "phantom_viapoint_earlier_exploration")
+
+
+def kuka_viapoint_earlier_settings(**overrides):
+    """The KUKA with the exploration and K_min picked by hand before the sweeps: 800,
+    100 (Nm/rad)^2, 0.95 and K_min = 2 Nm/rad (the settings of the other KUKA variants)."""
+    from pi2jax.tasks import kuka_viapoint
+
+    settings = {"sigma2_traj": 800.0, "sigma2_gain": 100.0, "gamma": 0.95, "k_min": 2.0}
+    return _renamed(kuka_viapoint.make_task(**(settings | overrides)),
+                    "kuka_viapoint_earlier_settings")
+
+
+VARIANTS |= {f.__name__: f for f in (phantom_viapoint_earlier_exploration,
+                                     kuka_viapoint_earlier_settings)}

@@ -207,3 +207,39 @@ def test_snapshots_are_read_from_a_single_and_a_batched_run(tmp_path):
     np.testing.assert_allclose(fourth["kp"], one["kp"], rtol=1e-5)  # learner 1 of the batch: seed 4
     assert not np.allclose(third["kp"], one["kp"])
     assert reproduction.kept_snapshot(tmp_path / "one", 2) is None
+
+
+def test_spikes_and_the_first_success_are_read_from_the_history():
+    success = np.array([0, 0, 1, 1, 0, 1, 0, 0, 1], bool)
+    assert claims._failures_after_success(success) == 3.0
+    assert claims._longest_failure_after_success(success) == 2.0
+    never = np.zeros(4, bool)
+    assert np.isnan(claims._failures_after_success(never))  # no spike where nothing succeeded
+    assert not any(c.holds(float("nan")) for c in claims.CBI_DOOR)
+    cost = np.array([10.0, 8.0, 5.0, 4.0, 6.0, 3.0, 7.0, 7.0, 2.0])
+    assert claims._at_first_success(cost, success) == 0.5  # update 2 over update 0
+    assert np.isnan(claims._at_first_success(cost, np.zeros(9, bool)))
+
+
+def test_a_comparison_of_runs_made_before_a_claim_or_perturbation_existed(monkeypatch):
+    from benchmarks import reproduction
+
+    def result(claims, perturbations):
+        return {"seeds": 2, "claims": [{"quantity": q, "stats": [1.0, 0.5, 2.0], "seeds_meeting": 1,
+                                        "seeds": 2, "values": [0.5, 2.0]} for q in claims],
+                "robustness": [{"name": n, "successes": 1, "trials": 2} for n in perturbations]}
+
+    runs = {"new": result(["a", "b"], ["nominal", "delay"]), "old": result(["a"], ["nominal"])}
+    monkeypatch.setattr(reproduction, "_load", runs.get)
+    table = reproduction.compare_table(["new", "old"])
+    assert "| b | 1 (1/2) | - |" in table and "| robustness, delay: runs that succeed | 1/2 | - |" in table
+
+
+def test_a_claim_on_a_number_a_run_could_not_give_fails_it():
+    from benchmarks import reproduction
+
+    claim = claims.PHANTOM_SWITCH[5]  # EB's peak minus the lever's onset: a lever that never moved
+    assert "lever" in claim.quantity
+    value = reproduction._value(claim, {}, {"kp_peak_time_EB_s": 1.0, "lever_moves_at_s": None}, {})
+    assert np.isnan(value) and not claim.holds(value)
+    assert reproduction._value(claim, {}, {}, {}) is None  # an older summary: not measured
