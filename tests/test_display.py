@@ -125,8 +125,8 @@ def test_declared_via_points_are_drawn(tmp_path, lid_task):
     snaps = {0: _snapshot(None), 3: _snapshot(None)}
     figs = run_figures.write_figures(tmp_path, task, _rows([40.0, 0.0]), snaps)
     traj = figs[tmp_path / "trajectories.png"]
-    times = sorted(line.get_xdata()[0] for line in _lines(traj, "via-point times"))
-    assert times == [0.3, 0.3, 0.6, 0.6]  # on the angle and the gain panel
+    times = sorted(line.get_xdata()[0] for line in _lines(traj, "via-point time"))
+    assert times == [0.3, 0.3, 0.6, 0.6]  # joint 0's own: on its angle and its gain panel
     circles = [line for line in traj.axes[1].lines if line.get_marker() == "o"]
     assert sorted((c.get_xdata()[0], c.get_ydata()[0]) for c in circles) == [(0.3, 0.25),
                                                                               (0.6, 0.5)]

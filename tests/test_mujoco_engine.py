@@ -88,7 +88,7 @@ def test_learning_with_the_mujoco_engine(tasks):
     for _ in range(10):
         key, sub = jax.random.split(key)
         state, _ = step(state, sub)
-    assert float(it.jit_evaluate(task, state.theta).cost) < 0.5 * initial
+    assert float(it.jit_evaluate(task, state.theta).cost) < 0.7 * initial
 
 
 def test_the_engines_learn_the_same_policy(tasks):

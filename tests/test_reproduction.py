@@ -103,6 +103,10 @@ def _final_tolerance(key: str) -> dict:
         return dict(rtol=0, atol=0)
     if key == "cost_20_over_initial":
         return dict(rtol=1e-2)
+    if key == "joint_limit_excess_rad":  # every joint well inside its range: 0 exactly
+        return dict(rtol=0, atol=0)
+    if key == "time_at_joint_limit_s":
+        return dict(rtol=0, atol=0.02)  # s: ten control steps
     assert key == "cost_initial", f"{key}: no tolerance chosen"
     return dict(rtol=EARLY_RTOL)  # before any update
 
