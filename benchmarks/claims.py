@@ -156,11 +156,13 @@ def joints_peaking_in(c, key, windows) -> float | None:
                      for t, (lo, hi) in zip(c[key], windows)))
 
 
+IN_C = "(the learned policy also succeeds in MuJoCo's C engine)"  # every task's check of that
+
+
 def _succeeds_in_c(quantity: str) -> Claim:
     """Our check that the learned policy, replayed in MuJoCo C, meets the task's success measure
     (``quantity`` says which)."""
-    return Claim("ours", "(the learned policy also succeeds in MuJoCo's C engine)", quantity, "1",
-                 lambda h, s, c: c.get("success"), lambda v: v == 1)
+    return Claim("ours", IN_C, quantity, "1", lambda h, s, c: c.get("success"), lambda v: v == 1)
 
 
 def _inside_ranges() -> Claim:
@@ -170,12 +172,14 @@ def _inside_ranges() -> Claim:
                  lambda h, s, c: s["joint_limit_excess_rad"], lambda v: v <= 0.01)
 
 
-def _gain_rank(s, prefix, joint) -> float:
+def gain_rank(s, prefix, joint) -> float:
+    """The KUKA joint's rank (1 = highest) by summary numbers ``<prefix>_<joint>``."""
     values = [s[f"{prefix}_{j}"] for j in KUKA_JOINTS]
     return float(1 + sorted(values, reverse=True).index(s[f"{prefix}_{joint}"]))
 
 
-def _ratio_to_runner_up(s, prefix, joint) -> float:
+def ratio_to_runner_up(s, prefix, joint) -> float:
+    """The KUKA joint's summary number ``<prefix>_<joint>`` over the highest other joint's."""
     others = [s[f"{prefix}_{j}"] for j in KUKA_JOINTS if j != joint]
     return float(s[f"{prefix}_{joint}"] / max(others))
 
@@ -241,11 +245,11 @@ KUKA_VIAPOINT = (
           lambda h, s, c: s["joints_at_kmin_0.1s_after_via"], lambda v: v >= 3),
     Claim("5.1.3", "GA2 must support the weight of the distal links: its gains are by far the "
           "highest", "rank of GA2 by mean gain (1 = highest)", "1",
-          lambda h, s, c: _gain_rank(s, "kp_mean", "GA2"), lambda v: v == 1),
+          lambda h, s, c: gain_rank(s, "kp_mean", "GA2"), lambda v: v == 1),
     Claim("5.1.3", "(by far)", "GA2's mean gain over the next highest joint's", ">= 1.5",
-          lambda h, s, c: _ratio_to_runner_up(s, "kp_mean", "GA2"), lambda v: v >= 1.5),
+          lambda h, s, c: ratio_to_runner_up(s, "kp_mean", "GA2"), lambda v: v >= 1.5),
     Claim("5.1.3", "especially at the intermediate goal", "rank of GA2 by gain at t = 0.5 s", "1",
-          lambda h, s, c: _gain_rank(s, "kp_at_via", "GA2"), lambda v: v == 1),
+          lambda h, s, c: gain_rank(s, "kp_at_via", "GA2"), lambda v: v == 1),
     Claim("5.1.3", "after 30 updates the basic shape of the gain schedule has been determined",
           "joints whose update-30 schedule correlates with the final one, r >= 0.8 (of 6)", ">= 4",
           lambda h, s, c: c.get("joints_shaped_by_update_30"), lambda v: v >= 4),

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.claims import (CLAIMS, VIA_WEIGHT, local_peak_times, prominent_peak_times,
+from benchmarks.claims import (CLAIMS, IN_C, VIA_WEIGHT, local_peak_times, prominent_peak_times,
                                schedules_alike, verdict)
 from benchmarks.variants import VARIANTS
 from pi2jax import cli
@@ -131,15 +131,13 @@ def snapshot_numbers(task, seed_dir: Path, final_kp) -> dict:
     """What the claims read from the kept snapshots: the Phantom's largest via-point error at
     update 20 [rad], and how many joints' update-30 gain schedules have the final one's shape
     (``claims.schedules_alike``)."""
+    from pi2jax.tasks import phantom_viapoint
+
     out = {}
-    c = task.hyper.cost
-    snap20 = kept_snapshot(seed_dir, 20) if "via_joint" in c else None
+    snap20 = kept_snapshot(seed_dir, 20) if base_task(task.info.name) == "phantom_viapoint" else None
     if snap20 is not None:
-        q = snap20["q"]
-        out["via_error_max_update_20"] = float(max(
-            abs(q[int(s), int(j)] - float(v))
-            for s, j, v in zip(np.asarray(c["via_step"]), np.asarray(c["via_joint"]),
-                               np.asarray(c["via_target"]))))
+        errors = phantom_viapoint.via_errors(snap20["q"], task.hyper.cost)
+        out["via_error_max_update_20"] = max(errors.values())
     snap30 = kept_snapshot(seed_dir, 30)
     if snap30 is not None:
         out["joints_shaped_by_update_30"] = schedules_alike(snap30["kp"], final_kp)
@@ -345,6 +343,13 @@ COMPARISONS = {
 NOISE_VARIANTS = {task: f"{task}_noise_per_step_scaled" for task in TASKS}
 
 
+def verdict_counts(result: dict, words, ours: bool = False) -> list[int]:
+    """How many of the result's claims have each verdict of ``words``: the paper's claims, or
+    with ``ours`` our own checks."""
+    return [sum(c["verdict"] == w and (c["section"] == "ours") == ours for c in result["claims"])
+            for w in words]
+
+
 def noise_table() -> str | None:
     """Markdown: per task, noise per roll-out (the default) against noise per time step (its
     variances scaled, ``benchmarks.variants.effective_steps``): the seeds whose policy succeeds in
@@ -352,12 +357,9 @@ def noise_table() -> str | None:
     pairs = [(t, _load(t), _load(v)) for t, v in NOISE_VARIANTS.items()]
     if any(a is None or b is None for _, a, b in pairs):
         return None
-    words = ("reproduced", "partly", "not reproduced")
-
     def cells(r):
-        in_c = r["claims"][-1]
-        paper = [sum(c["verdict"] == w and c["section"] != "ours" for c in r["claims"])
-                 for w in words]
+        in_c = next(c for c in r["claims"] if c["paper"] == IN_C)
+        paper = verdict_counts(r, ("reproduced", "partly", "not reproduced"))
         return f"{in_c['seeds_meeting']}/{in_c['seeds']}", ", ".join(map(str, paper))
 
     lines = ["| task | per roll-out: succeed in C | claims reproduced, partly, not | "
@@ -425,10 +427,8 @@ def summary_table() -> str:
         r = _load(task)
         if r is None:
             continue
-        paper = [sum(c["verdict"] == w and c["section"] != "ours" for c in r["claims"])
-                 for w in words]
-        ours = [sum(c["verdict"] == w and c["section"] == "ours" for c in r["claims"])
-                for w in words[:3]]
+        paper = verdict_counts(r, words)
+        ours = verdict_counts(r, words[:3], ours=True)
         lines.append(f"| `{task}` | {r['seeds']} | {', '.join(map(str, paper))} | "
                      f"{', '.join(map(str, ours))} |")
     return "\n".join(lines)
@@ -481,34 +481,29 @@ def robustness_words() -> str:
 
 def draw_seed_curves(task: str, dirs: list[Path]) -> Path:
     """docs/<task>/learning_curve_seeds.png: every seed's evaluation cost, their median and
-    interquartile band (``pi2jax.figures.plots.learning_curve_seeds``)."""
+    interquartile band (``pi2jax.figures.plots.learning_curve_seeds``), and for a task of
+    SEED_PANELS the quantity its claims about the updates read."""
     from pi2jax.figures import plots
 
     histories = [_history(d) for d in dirs]
     costs = np.array([h["cost"] for h in histories])  # (S, U + 1)
+    panel = None
+    if task in SEED_PANELS:  # the claim's quantity beside the total cost
+        title, ylabel, scale, threshold, at_update = SEED_PANELS[task]
+        via = np.array([scale * h["cost_via"] / VIA_WEIGHT for h in histories])
+        panel = plots.SeedPanel(title, ylabel, via, threshold, at_update)
     path = ROOT / "docs" / task / "learning_curve_seeds.png"
     plots.learning_curve_seeds(np.arange(costs.shape[1]), costs, path,
-                               title=f"{task}: {len(dirs)} seeds",
-                               panel=SEED_PANELS[task](histories) if task in SEED_PANELS else None)
+                               title=f"{task}: {len(dirs)} seeds", panel=panel)
     return path
 
 
-def _via(histories, scale=1.0):
-    return np.array([scale * h["cost_via"] / VIA_WEIGHT for h in histories])
-
-
-SEED_PANELS = {  # the quantity a task's claims about the updates read, beside its total cost
-    "phantom_viapoint": lambda hs: plots_panel("sum of the via-point errors", "error [rad]",
-                                               _via(hs), 0.03, 20),
-    "kuka_viapoint": lambda hs: plots_panel("via-point distance", "distance [cm]",
-                                            _via(hs, 100.0), 1.0, 30),
+# The quantity a task's claims about the updates read: (title, axis label, scale of cost_via /
+# VIA_WEIGHT, the claim's criterion, the claim's update).
+SEED_PANELS = {
+    "phantom_viapoint": ("sum of the via-point errors", "error [rad]", 1.0, 0.03, 20),
+    "kuka_viapoint": ("via-point distance", "distance [cm]", 100.0, 1.0, 30),
 }
-
-
-def plots_panel(*args):
-    from pi2jax.figures import plots
-
-    return plots.SeedPanel(*args)
 
 
 def copy_docs(task: str, run: Path) -> None:

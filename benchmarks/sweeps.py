@@ -251,7 +251,7 @@ def _measure(task, settings: list[dict], n_seeds: int, first_seed: int, n_update
 
 def k_min_sweep(n_seeds: int, first_seed: int, n_updates: int) -> dict:
     """The KUKA's K_min with the gravity feed-forward (1) and without (0)."""
-    from benchmarks.claims import KUKA_JOINTS, VIA_WEIGHT
+    from benchmarks.claims import VIA_WEIGHT, gain_rank, ratio_to_runner_up
     from benchmarks.reproduction import hold_checks
     from pi2jax.tasks import kuka_viapoint
 
@@ -268,11 +268,8 @@ def k_min_sweep(n_seeds: int, first_seed: int, n_updates: int) -> dict:
               flush=True)
         for k, task, seeds in zip(K_MINS, tasks, results):
             for r in seeds:
-                s = r["summary"]
-                kp = [s[f"kp_mean_{j}"] for j in KUKA_JOINTS]
-                order = sorted(kp, reverse=True)
-                r["ga2_rank"] = float(1 + order.index(kp[1]))
-                r["ga2_ratio"] = float(kp[1] / max(kp[:1] + kp[2:]))
+                r["ga2_rank"] = gain_rank(r["summary"], "kp_mean", "GA2")
+                r["ga2_ratio"] = ratio_to_runner_up(r["summary"], "kp_mean", "GA2")
                 r["via_cm_update_30"] = float(100 * r["components"]["via"][VIA_UPDATE] / VIA_WEIGHT)
                 r.update(hold_checks(task, r.pop("plan")))
             row = _row({"k_min": k, "gravity_compensation": ff}, seeds, first_seed)

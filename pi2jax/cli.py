@@ -115,9 +115,10 @@ KNOWN_XLA_FLAGS = ("xla_cpu_use_fusion_emitters", "xla_backend_optimization_leve
                    "xla_dump_to", "xla_dump_hlo_as_text")
 
 
-def _platform_hint(platforms: str) -> str:
-    return ("; JAX_PLATFORMS names a platform this installation cannot start: unset it or set it "
+def _backend_message(platforms: str, why: str) -> str:
+    hint = ("; JAX_PLATFORMS names a platform this installation cannot start: unset it or set it "
             "to cpu") if platforms else ""
+    return f"JAX cannot start its backend (JAX_PLATFORMS={platforms!r}): {why}{hint}"
 
 
 def _probe_in_child() -> str | None:
@@ -138,34 +139,28 @@ def backend_problem(in_child: bool = False) -> str | None:
     (one line), or None once it has started. An XLA flag outside KNOWN_XLA_FLAGS is tried in a
     child process first (about a second), as XLA aborts a process on a flag it does not know.
     in_child: try everything in a child process and start nothing here (a process whose backend
-    must start later, after ``jax.distributed.initialize``; the launcher, before its workers)."""
+    must start later, after ``jax.distributed.initialize``; the launcher, before its workers);
+    the CPU alone, with known flags, always starts and is not tried."""
     import os
     import re
 
     flags = os.environ.get("XLA_FLAGS", "")
     platforms = os.environ.get("JAX_PLATFORMS", "")
-    names = re.findall(r"--([A-Za-z0-9_]+)", flags)
-    unknown = any(n not in KNOWN_XLA_FLAGS for n in names)
-    if in_child and not unknown and platforms.strip().lower() in ("", "cpu"):
-        return None  # the CPU always starts: no child (a second) on a distributed run's start
-    if in_child or unknown:
+    unknown = any(n not in KNOWN_XLA_FLAGS for n in re.findall(r"--([A-Za-z0-9_]+)", flags))
+    if unknown or (in_child and platforms.strip().lower() not in ("", "cpu")):
         why = _probe_in_child()
-        if why is not None and unknown:
-            return f"JAX cannot start with XLA_FLAGS={flags!r}: {why}"
         if why is not None:
-            return f"JAX cannot start its backend (JAX_PLATFORMS={platforms!r}): {why}" \
-                   f"{_platform_hint(platforms)}"
-        if in_child:
-            return None
+            return f"JAX cannot start with XLA_FLAGS={flags!r}: {why}" if unknown else \
+                _backend_message(platforms, why)
+    if in_child:
+        return None
     try:
         import jax
 
         jax.devices()
     except Exception as err:  # an unknown or absent platform: RuntimeError, AssertionError, ...
         text = str(err).strip()
-        why = text.splitlines()[0] if text else type(err).__name__
-        return f"JAX cannot start its backend (JAX_PLATFORMS={platforms!r}): {why}" \
-               f"{_platform_hint(platforms)}"
+        return _backend_message(platforms, text.splitlines()[0] if text else type(err).__name__)
     return None
 
 

@@ -267,7 +267,8 @@ def _build_task(config: RunConfig):
         task = task.replace(spec=task.spec.replace(bound_gain_weights=True))
     task = task if config.method is None else with_method(task, config.method)
     task = task if config.engine is None else use_engine(task, config.engine)  # None: the task's own
-    memory.check_fits(task, config.seeds, updates=config.updates)  # before compiling: no out-of-memory error after start-up
+    # before compiling: no out-of-memory error after start-up
+    memory.check_fits(task, config.seeds, updates=config.updates)
     return randomization.randomized(task, **error_spec.parse(config.randomize))
 
 

@@ -105,15 +105,15 @@ def _joint_via_points(vias) -> list:
 
 
 def _via_marks(vias) -> list:
-    """Time marks (label, t [s], None) at the declared via-point times: labelled by the
-    declaration, else "via-point" for a single time and "via-point times" for several."""
+    """Time marks (label, t [s], None[, joint]) at the declared via-point times: labelled by the
+    declaration, else "via-point" for a single time and "via-point times" for several; a
+    per-joint via-point's ("via-point time") only in that joint's panels."""
     marks = []
     for v in vias:
-        label = v.label or ("via-point" if len(v.times) == 1 else "via-point times")
         if v.joints:  # joint i's via-point at times[i]: its own panels only
-            label = v.label or "via-point time"
-            marks += [(label, t, None, j) for j, t in zip(v.joints, v.times)]
+            marks += [(v.label or "via-point time", t, None, j) for j, t in zip(v.joints, v.times)]
         else:
+            label = v.label or ("via-point" if len(v.times) == 1 else "via-point times")
             marks += [(label, t, None) for t in v.times]
     return marks
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from pi2jax.base import safe_paths
 from pi2jax.files import checkpoint, rundir
+from pi2jax.learner.task import snapshot_updates
 
 
 def row(update, rollouts, cost, components, n_failed, skipped, wall) -> dict:
@@ -35,12 +36,6 @@ def row(update, rollouts, cost, components, n_failed, skipped, wall) -> dict:
     out.update({f"cost_{k}": float(v) for k, v in components.items()})
     out.update({"n_failed": int(n_failed), "skipped": int(skipped), "wall_s": round(wall, 4)})
     return out
-
-
-def snapshot_updates(snapshots, total: int) -> list[int]:
-    """The sorted updates whose evaluation is kept: those of ``snapshots`` (``TaskInfo.snapshots``)
-    before ``total``, and always 0 and ``total``."""
-    return sorted({u for u in snapshots if u < total} | {0, total})
 
 
 def snapshot(evaluation) -> dict:

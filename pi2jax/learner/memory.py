@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import os
 
+from pi2jax.learner.task import snapshot_updates
+
 TEMPORARIES = 3  # XLA's copies and temporaries, over the arrays an iteration returns
 BYTES = 4  # float32
 ROW_BYTES = 2048  # one history row in Python (pi2jax.files.recorder.row): a dict of ~10 numbers
@@ -47,7 +49,7 @@ def run_bytes(task, n_seeds: int = 1, updates: int = 0) -> int:
     """Estimated bytes of a run of ``updates`` updates: one iteration (:func:`iteration_bytes`),
     the history rows kept ((U + 1) per learner) and the snapshots kept (at most one per wanted
     update in U, plus the first and last)."""
-    kept = len({u for u in task.info.snapshots if 0 <= u < updates} | {0, updates})
+    kept = len(snapshot_updates(task.info.snapshots, updates))
     return (iteration_bytes(task, n_seeds)
             + n_seeds * (updates + 1) * ROW_BYTES
             + n_seeds * kept * BYTES * snapshot_floats(task))

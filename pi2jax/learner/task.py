@@ -202,6 +202,12 @@ jax.tree_util.register_pytree_with_keys(
     Task, _flatten_with_keys, _unflatten, lambda t: (tuple(getattr(t, k) for k in _LEAVES), (t.spec, _Display(t.info))))
 
 
+def snapshot_updates(snapshots, total: int) -> list[int]:
+    """The sorted updates whose evaluation a run keeps: those of ``snapshots``
+    (``TaskInfo.snapshots``) before ``total``, and always 0 and ``total``."""
+    return sorted({u for u in snapshots if u < total} | {0, total})
+
+
 def start_angles(task: Task) -> jax.Array:
     """(D,) the controlled joints' angles in the start state: the DMP's q0 (Eq. 16)."""
     return task.data.qpos[jax.numpy.array(task.spec.wiring.qpos_idx)]

@@ -36,7 +36,6 @@ INITIAL_GAINS = (60.0, 60.0, 60.0, 60.0, 25.0, 6.0)  # Nm/rad
 K_MIN, K_MAX = 40.0, 300.0  # Nm/rad; K_min chosen on held-out seeds (docs/sweeps.md)
 SIGMA2_TRAJ, SIGMA2_GAIN, GAMMA = 200.0, 1600.0, 0.95  # chosen on held-out seeds (docs/sweeps.md)
 GRAVITY_COMPENSATION = 1.0  # fraction of the model's gravity torque fed forward (T_ff of Eq. 20)
-LIMIT_MARGIN = joint_limits.LIMIT_MARGIN  # rad: closer than this to a joint limit counts as resting on it
 
 
 def model_with_gravity_compensation(fraction: float, xml=None) -> str:
@@ -88,8 +87,8 @@ def cost(record, plan, c, dt):
 def summary(evaluation, hyper, dt) -> dict:
     """Distance to the via-point [m]; the end-effector's distance from its goal-pose position at the
     end [m]; the smallest distance of any joint from its limits over the motion [rad] and the time
-    spent within LIMIT_MARGIN of one [s]; success (1/0): via-point within 1 cm and no joint on a
-    limit; how many joints peak in the 0.25 s before the via-point, and how many stay within 10 % of
+    spent within joint_limits.LIMIT_MARGIN of one [s]; success (1/0): via-point within 1 cm and no
+    joint on a limit; how many joints peak in the 0.25 s before the via-point, and how many stay within 10 % of
     K_min from 0.1 s after it to the end. Per joint: the time of its peak gain [s], its mean gain, its
     gain at the via-point time, and its mean gain just before the via-point (0.4-0.5 s) over its mean
     gain after it (0.6-1.0 s)."""
@@ -97,11 +96,11 @@ def summary(evaluation, hyper, dt) -> dict:
     x = np.asarray(evaluation.record.sites[:, 0])
     q = np.asarray(evaluation.record.q)
     via = int(c["via_step"])
-    margin = np.minimum(q - np.asarray(c["q_lo"]), np.asarray(c["q_hi"]) - q).min(axis=1)  # (N,)
+    lo, hi = np.asarray(c["q_lo"]), np.asarray(c["q_hi"])
     out = {"via_distance_m": float(np.linalg.norm(x[via] - np.asarray(c["via_point"]))),
            "ee_goal_distance_m": float(np.linalg.norm(x[-1] - np.asarray(c["goal_ee"]))),
-           "joint_limit_margin_rad": float(margin.min()),
-           "time_at_joint_limit_s": float(np.sum(margin < LIMIT_MARGIN) * dt)}
+           "joint_limit_margin_rad": float(np.minimum(q - lo, hi - q).min()),
+           "time_at_joint_limit_s": joint_limits.measures(q, lo, hi, dt)["time_at_joint_limit_s"]}
     out["success"] = float(out["via_distance_m"] < 0.01 and out["time_at_joint_limit_s"] == 0.0)
     kp = np.asarray(evaluation.plan.kp)
     t_via = via * dt

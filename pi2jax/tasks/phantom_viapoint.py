@@ -41,14 +41,20 @@ def cost(record, plan, c, dt):
     return {"via": via, "gain": gain, "acc": acc}, {}
 
 
+def via_errors(q, c) -> dict:
+    """{"via_error_<joint>": |q_joint(t_via) - target| [rad]} of joint angles q: (N, D), with the
+    task's cost numbers c (its via-point steps, joints and targets)."""
+    q = np.asarray(q)
+    return {f"via_error_{JOINTS[int(j)]}": float(abs(q[int(s), int(j)] - float(v)))
+            for s, j, v in zip(np.asarray(c["via_step"]), np.asarray(c["via_joint"]),
+                               np.asarray(c["via_target"]))}
+
+
 def summary(evaluation, hyper, dt) -> dict:
     """Via-point errors [rad]; how far the gains stay above K_min after t = 1.6 s (relative); the
     time from which all gains stay at K_min [s]; each joint's peak-gain time [s]; success (1/0):
     every via-point error below SUCCESS_RAD."""
-    q = np.asarray(evaluation.record.q)
-    c = hyper.cost
-    out = {f"via_error_{JOINTS[int(j)]}": float(abs(q[int(s), int(j)] - float(v)))
-           for s, j, v in zip(c["via_step"], c["via_joint"], c["via_target"])}
+    out = via_errors(evaluation.record.q, hyper.cost)
     kp_all = np.asarray(evaluation.plan.kp)
     kp = kp_all[round(1.6 / dt):]
     out["kp_after_1.6s_over_kmin"] = float(np.max(kp / np.asarray(hyper.k_min)[None, :] - 1.0))
