@@ -786,7 +786,7 @@ def write_report(report: dict, stem: Path, plot: bool = True) -> str:
         + " of each method's simulated roll-outs."]
     Path(f"{stem}.md").write_text("\n".join(text) + "\n")
     if plot:
-        from pi2jax.figures import plots
+        from pi2jax.figures import benchmark_plots
 
         curves = []
         for r in results:
@@ -794,9 +794,9 @@ def write_report(report: dict, stem: Path, plot: bool = True) -> str:
             for n, m in entries(r, factors[-1])[1]:  # each method's longest run
                 curves.append({"task": short(r["task"]), "method": n, "counts": m["counts"], "costs": m["costs"],
                                "budget": marks, "exploration": m.get("exploration")})
-        plots.optimizer_curves(curves, f"{stem}.png", title=f"{settings['seeds']} seeds, median and interquartile range")
+        benchmark_plots.optimizer_curves(curves, f"{stem}.png", title=f"{settings['seeds']} seeds, median and interquartile range")
         if swept:
-            plots.optimizer_exploration(curves, f"{stem}-exploration.png",
+            benchmark_plots.optimizer_exploration(curves, f"{stem}-exploration.png",
                                         title=f"exploration over the task's σ², median of {settings['seeds']} seeds")
     return "\n".join(text)
 

@@ -219,7 +219,7 @@ def kind_of(params: dict) -> tuple[str, float] | None:
 
 
 def figures(results: dict, directory: Path) -> list[Path]:
-    from pi2jax.figures import plots
+    from pi2jax.figures import benchmark_plots
 
     written = []
     for task, r in results["tasks"].items():
@@ -239,7 +239,7 @@ def figures(results: dict, directory: Path) -> list[Path]:
         entries = [{"name": kind, "xlabel": "delay [control steps]" if kind == "delay" else
                     "relative error", **p} for kind, p in panels.items()]
         path = directory / f"randomized-{task}.png"
-        plots.success_against_error(entries, path, title=f"{task}: nominal against randomised training")
+        benchmark_plots.success_against_error(entries, path, title=f"{task}: nominal against randomised training")
         written.append(path)
     return written
 

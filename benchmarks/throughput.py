@@ -354,9 +354,9 @@ def main(argv=None) -> int:
     table = markdown(meta, rows, ratios)
     Path(f"{stem}.md").write_text(table)
     if not args.no_plot:
-        from pi2jax.figures import plots
+        from pi2jax.figures import benchmark_plots
 
-        plots.throughput(rows, f"{stem}.png", title=f"{meta['cpu']}, {meta['cores']} cores")
+        benchmark_plots.throughput(rows, f"{stem}.png", title=f"{meta['cpu']}, {meta['cores']} cores")
     print(table)
     log(f"wrote {stem}.json, .md{'' if args.no_plot else ', .png'} in {meta['wall_s']:.0f} s")
     return 0

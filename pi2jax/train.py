@@ -6,7 +6,8 @@ keeps and writes is :class:`pi2jax.files.recorder.Recorder`'s; its figures are
 :mod:`pi2jax.files.rundir`'s. No maths here.
 
 A run owns its directory from before it writes anything to its end (:class:`pi2jax.files.rundir.Lock`).
-SIGINT and SIGTERM are caught from the first line of :func:`main` on: during start-up and
+SIGINT and SIGTERM are caught from the first line of :func:`main` on
+(:class:`pi2jax.base.start_up_signals.Signals`): during start-up and
 compilation they stop the run at once (one line, exit 130); from the first update on they stop it
 after the current update, and during the final writes those are finished first (docs/cli.md).
 JAX and MuJoCo are imported inside :func:`main`, after the handlers are in place.
@@ -15,17 +16,16 @@ JAX and MuJoCo are imported inside :func:`main`, after the handlers are in place
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import signal
 import sys
-import threading
 import time
 import traceback
 from pathlib import Path
 from typing import NamedTuple
 
 from pi2jax import cli, distributed
+from pi2jax.base.start_up_signals import Interrupted, Signals
 from pi2jax.files import rundir
 from pi2jax.engines import ENGINES
 from pi2jax.methods import METHODS
@@ -94,80 +94,6 @@ def _progress(u, total, cost, components, stream=None, label="cost"):
     elif u % max(1, total // 10) == 0 or u == total:
         stream.write(f"update {u:4d}/{total} {label} {cost:10.4g}{parts}\n")
     stream.flush()
-
-
-class _Interrupted(BaseException):
-    """A SIGINT or SIGTERM during start-up, raised by :class:`_Signals`' handler."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-class _Signals:
-    """SIGINT and SIGTERM for the whole of :func:`main`: a context manager that installs their
-    handler and restores the previous ones.
-
-    During start-up (imports, checks, compilation) a signal stops the run at once, except inside
-    :meth:`held` (writes that must not be cut short), where it does so at the block's end: with
-    ``exit_at_once`` (the command) the process ends there, with the start-up message and exit code
-    130, as it would on SIGKILL, which start-up is made to survive (an exception raised from a
-    signal handler can surface anywhere: in a garbage-collector callback, or wrapped by an import,
-    as a traceback); without it (``main`` called in a caller's process) it raises
-    :class:`_Interrupted`. From :meth:`defer` on (the updates, the final writes) a signal is only
-    recorded in :attr:`received`, for the loop to stop after the current update."""
-
-    def __init__(self, exit_at_once: bool = False):
-        self.received: list[int] = []
-        self.exit_at_once, self.then = exit_at_once, ""  # then: what the start-up message adds
-        self._raising, self._held, self._previous = True, 0, {}
-        self.cleanup = None  # called before a start-up stop ends the process (the lock's release)
-
-    def __enter__(self) -> _Signals:
-        if threading.current_thread() is threading.main_thread():  # only there can Python set them
-            for s in (signal.SIGINT, signal.SIGTERM):
-                self._previous[s] = signal.signal(s, self._handle)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for s, handler in self._previous.items():
-            # the command ends now: a signal while Python shuts down must not print a traceback
-            signal.signal(s, signal.SIG_IGN if self.exit_at_once else handler)
-
-    def _handle(self, signum, frame) -> None:
-        self.received.append(signum)
-        if self._raising and not self._held:
-            self._stop(signum)
-
-    def start_up_message(self, signum: int) -> str:
-        name = signal.Signals(signum).name
-        return f"{PROG}: {name} during start-up: stopped before the first update{self.then}"
-
-    def _stop(self, signum: int) -> None:
-        if self.exit_at_once:
-            if self.cleanup is not None:  # a new run that wrote nothing leaves no directory or lock
-                with contextlib.suppress(Exception):
-                    self.cleanup()
-            os.write(2, (self.start_up_message(signum) + "\n").encode())  # not print: no reentrancy
-            os._exit(130)
-        raise _Interrupted(signum)
-
-    @contextlib.contextmanager
-    def held(self):
-        self._held += 1
-        try:
-            yield
-        finally:
-            self._held -= 1
-        if self.received and self._raising and not self._held:
-            self._stop(self.received[0])
-
-    def defer(self) -> None:
-        self._raising = False
-
-    @property
-    def name(self) -> str:
-        return signal.Signals(self.received[0] if self.received else signal.SIGINT).name  # SIGINT: process 0's
 
 
 def _error(message: str) -> int:
@@ -385,10 +311,10 @@ def main(argv=None, *, exit_at_once: bool = False) -> int:
     """The CLI (``argv``: its arguments, default ``sys.argv[1:]``); returns the exit code.
     exit_at_once: a signal during start-up ends the process there (``os._exit(130)``), as the
     command does; by default :func:`main` returns 130, for callers in a process of their own."""
-    with _Signals(exit_at_once) as signals:
+    with Signals(PROG, exit_at_once) as signals:
         try:
             code = _main(argv, signals)
-        except _Interrupted as stop:
+        except Interrupted as stop:
             print(signals.start_up_message(stop.signum), file=sys.stderr)
             code = 130
         except Exception as err:  # several processes: a peer gone is one line, a bug a traceback
@@ -401,7 +327,7 @@ def main(argv=None, *, exit_at_once: bool = False) -> int:
     return distributed.finish(code)  # several processes: ends them together, or this one at once
 
 
-def _main(argv, signals: _Signals) -> int:
+def _main(argv, signals: Signals) -> int:
     args = parser().parse_args(argv)  # imports nothing heavy: --help and bad arguments answer at once
     cli.check_environment(PROG)  # before anything imports jax, which refuses a bad one with a traceback
     from pi2jax.files import checkpoint
@@ -440,7 +366,7 @@ def _main(argv, signals: _Signals) -> int:
     return code
 
 
-def _locked(args, signals: _Signals, out: Path, lock: list, config: RunConfig | None) -> int:
+def _locked(args, signals: Signals, out: Path, lock: list, config: RunConfig | None) -> int:
     """The run, its directory locked (``lock[0]``, replaced when --overwrite moves a run aside);
     ``config`` None: the run in ``out`` resumed."""
     from pi2jax.base import runtime as _runtime
@@ -503,7 +429,7 @@ def _locked(args, signals: _Signals, out: Path, lock: list, config: RunConfig | 
 class _Run(NamedTuple):
     """What a run is fixed to once its directory is locked and its task built."""
     args: argparse.Namespace
-    signals: _Signals
+    signals: Signals
     out: Path           # the run's directory
     task: object        # pi2jax.learner.task.Task
     config: RunConfig   # the run's settings, its task's n_rollouts and n_elite in (a checkpoint's)

@@ -109,31 +109,31 @@ def test_the_quick_run_spends_the_same_budget_from_the_same_start(tmp_path):
 
 
 def test_the_curves_figure_has_a_panel_per_task_and_refuses_bad_shapes(tmp_path):
-    from pi2jax.figures import plots
+    from pi2jax.figures import benchmark_plots
 
     counts = np.arange(0, 44, 4)
     curves = [{"task": t, "method": m, "counts": counts, "costs": np.exp(-counts / 20.0)[None] * (1 + np.arange(3)[:, None]),
                "budget": 40} for t in ("a", "b") for m in ("pi2", "pycma")]
-    fig = plots.optimizer_curves(curves, tmp_path / "c.png")
+    fig = benchmark_plots.optimizer_curves(curves, tmp_path / "c.png")
     assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
     assert sum(ax.get_visible() for ax in fig.axes) == 2
     with pytest.raises(ValueError, match="costs must be"):
-        plots.optimizer_curves([{**curves[0], "costs": np.ones((3, 5))}], tmp_path / "d.png")
+        benchmark_plots.optimizer_curves([{**curves[0], "costs": np.ones((3, 5))}], tmp_path / "d.png")
 
 
 def test_the_exploration_figure_has_a_panel_per_task_and_refuses_bad_shapes(tmp_path):
-    from pi2jax.figures import plots
+    from pi2jax.figures import benchmark_plots
 
     counts = np.arange(0, 44, 4)
     curves = [{"task": t, "method": m, "counts": counts, "budget": [20, 40],
                "exploration": {"traj": 0.9 ** np.arange(10), "gain": 0.8 ** np.arange(10)}}
               for t in ("a", "b", "c", "d") for m in ("pi2", "pi2-csa")]
-    fig = plots.optimizer_exploration(curves, tmp_path / "e.png")
+    fig = benchmark_plots.optimizer_exploration(curves, tmp_path / "e.png")
     assert (tmp_path / "e.png").read_bytes()[:4] == b"\x89PNG"
     assert sum(ax.get_visible() for ax in fig.axes) == 4
     assert len(fig.axes[0].get_lines()) == 2 * 2 + 2 * 2  # two groups per method, two budget marks each
     with pytest.raises(ValueError, match="exploration\\['traj'\\] must be"):
-        plots.optimizer_exploration([{**curves[0], "exploration": {"traj": np.ones(5)}}], tmp_path / "f.png")
+        benchmark_plots.optimizer_exploration([{**curves[0], "exploration": {"traj": np.ones(5)}}], tmp_path / "f.png")
 
 
 def test_the_aim_table_holds_the_adaptive_method_against_the_best_tuned_peer():

@@ -1,6 +1,8 @@
 """Figures in the style of Buchli et al. (2011), "Learning Variable Impedance Control".
 
-This is the only module of :mod:`pi2jax` that imports matplotlib. It draws on
+The figures layer is the only one of :mod:`pi2jax` that imports matplotlib (this module, its
+shared styles and helpers in :mod:`pi2jax.figures.canvas`, and the benchmarks' figures in
+:mod:`pi2jax.figures.benchmark_plots`). It draws on
 :class:`matplotlib.figure.Figure` objects of its own, without pyplot, so importing it
 changes no matplotlib setting (no backend switch); it takes plain NumPy
 arrays (no JAX), validates array shapes before drawing anything, writes PNG
@@ -20,9 +22,9 @@ trajectories        Figures 4, 12: joint angles and gain schedules, per joint on
 gain_schedules      Figures 7, 10, 12: gain schedules only, one panel per joint.
 object_angle        Figures 9, 11: an object's angle (the lever's, the door's) against time.
 end_effector_paths  Figure 6: end-effector path projected on the x-y, x-z and y-z planes.
-throughput          benchmarks/throughput.py: roll-out steps/s against K per method, log-log,
-                    one panel per task.
-optimizer_curves    benchmarks/optimizers.py: cost against roll-outs spent, per method.
+
+The benchmarks' figures (throughput, the optimizers' curves, success against a model error) are
+:mod:`pi2jax.figures.benchmark_plots`.
 
 A training run's figures, which of these a task gets and with what of the task, are
 :mod:`pi2jax.figures.run_figures`'; this module knows no task, cost key or component name.
@@ -37,11 +39,9 @@ colour).
 
 from __future__ import annotations
 
-import math
 import os
 import warnings
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import matplotlib
@@ -49,9 +49,19 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from pi2jax.figures.canvas import (COLUMN_WIDTH_IN, DPI, EVENT_STYLE, FAILURE_STYLE, MAX_WIDTH_IN,
+                                   ROW_HEIGHT_IN, STYLES, SUCCESS_STYLE, SUCCESS_TOL, Snapshot,
+                                   THRESHOLD_STYLE, TimeMark, VIA_POINT_STYLE, X_LABELS, _array,
+                                   _by_zorder, _draw_limits, _draw_marks, _figure, _grid,
+                                   _joint_names, _labels, _legend, _limits, _marks, _panel_width,
+                                   _positive, _reference_style, _select_joints, _snapshot_arrays,
+                                   _snapshot_handles, _style, _time)
 
 __all__ = [
+    "DPI",
+    "MAX_WIDTH_IN",
     "STYLES",
+    "SeedPanel",
     "Snapshot",
     "TimeMark",
     "end_effector_paths",
@@ -59,289 +69,8 @@ __all__ = [
     "learning_curve",
     "learning_curve_seeds",
     "object_angle",
-    "optimizer_curves",
-    "throughput",
     "trajectories",
 ]
-
-DPI = 120
-MAX_WIDTH_IN = 12.0  # 1440 px at DPI: legible when shown ~900 px wide
-MAX_COLUMNS = 4
-COLUMN_WIDTH_IN = 4.0
-ROW_HEIGHT_IN = 3.0
-LIMIT_NEAR_RAD = 0.3  # a joint limit is drawn when it lies within this of the plotted data
-SUCCESS_TOL = 1e-6  # a success-term cost at or below this counts as "task achieved"
-
-#: Matplotlib settings of every figure: fonts that stay legible at README width.
-RC = {
-    "font.size": 12, "axes.titlesize": 13, "axes.labelsize": 12, "xtick.labelsize": 11,
-    "ytick.labelsize": 11, "legend.fontsize": 11, "figure.titlesize": 14,
-    "axes.axisbelow": True,
-}
-
-#: Line properties of the snapshot styles (plus "dotted" for a second intermediate update).
-#: zorder: the final (thick) line lowest, the initial (thin) line on top.
-STYLES: dict[str, dict] = {
-    "thin": dict(color="black", linestyle="-", linewidth=1.1, zorder=4.0),
-    "dashed": dict(color="tab:orange", linestyle="--", linewidth=1.7, zorder=3.0),
-    "dotted": dict(color="tab:green", linestyle=":", linewidth=2.0, zorder=3.0),
-    "thick": dict(color="tab:blue", linestyle="-", linewidth=3.4, zorder=2.0),
-}
-REFERENCE_ALPHA = 0.45
-REFERENCE_WIDTH = 1.6
-REFERENCE_ZORDER = 1.5  # the faint references below every measured line
-MARK_ZORDER = 1.2  # vertical event lines and joint limits below the data
-VIA_POINT_STYLE = dict(
-    marker="o", markersize=9, markerfacecolor="yellow", markeredgecolor="black",
-    markeredgewidth=1.2, linestyle="none", zorder=5,
-)
-EVENT_STYLE = dict(color="0.3", linestyle=":", linewidth=1.6, zorder=MARK_ZORDER)
-MARK_WIDTHS = {"thin": 1.0, "dashed": 1.3, "dotted": 1.3, "thick": 2.0}
-LIMIT_STYLE = dict(color="0.5", linestyle="--", linewidth=1.0, zorder=MARK_ZORDER)
-THRESHOLD_STYLE = dict(color="tab:red", linestyle="--", linewidth=1.3, zorder=MARK_ZORDER)
-SUCCESS_STYLE = dict(marker="o", markersize=6, color="tab:green", linestyle="none")
-FAILURE_STYLE = dict(marker="x", markersize=6, color="tab:red", linestyle="none",
-                     markeredgewidth=1.6)
-X_LABELS = {"update": "number of updates", "rollouts": "number of roll-outs"}
-
-
-class Snapshot(NamedTuple):
-    """Joint-space trajectory of one noiseless evaluation roll-out.
-
-    Attributes:
-        label: legend text, e.g. ``"update 0"``.
-        q: (N, D) measured joint angles [rad].
-        q_d: (N, D) reference (DMP) joint angles [rad].
-        kp: (N, D) proportional gains [Nm/rad].
-        style: ``"thin"`` (initial), ``"dashed"`` (intermediate) or ``"thick"`` (final).
-    """
-
-    label: str
-    q: np.ndarray
-    q_d: np.ndarray
-    kp: np.ndarray
-    style: str = "thick"
-
-
-class TimeMark(NamedTuple):
-    """A vertical line at a time on every time-axis panel.
-
-    Attributes:
-        label: legend text, e.g. ``"via-point"`` or ``"lever moves (update 100)"``; marks
-            sharing a label share one legend entry.
-        t: time [s].
-        style: ``None`` for an event of the task (grey, dotted), or the snapshot style of
-            the roll-out the event belongs to (dash-dotted, in that style's colour).
-        joint: the one joint whose panels show it (a joint's own via-point time), or
-            ``None`` for every panel.
-    """
-
-    label: str
-    t: float
-    style: str | None = None
-    joint: int | None = None
-
-
-# --------------------------------------------------------------------------- helpers
-
-
-def _array(name: str, value, ndim: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric array: {exc}") from exc
-    if arr.ndim != ndim:
-        raise ValueError(f"{name} must be {ndim}-D, got shape {arr.shape}")
-    return arr
-
-
-def _style(name: str, style: str) -> dict:
-    if style not in STYLES:
-        raise ValueError(f"{name}: unknown style {style!r}, expected one of {sorted(STYLES)}")
-    return STYLES[style]
-
-
-def _time(t) -> np.ndarray:
-    t = _array("t", t, 1)
-    if t.size < 1:
-        raise ValueError("t must contain at least one sample")
-    return t
-
-
-def _select_joints(joints: Sequence[int] | None, d: int) -> list[int]:
-    if joints is None:
-        return list(range(d))
-    sel = [int(j) for j in joints]
-    if not sel:
-        raise ValueError("joints must not be empty")
-    bad = [j for j in sel if not 0 <= j < d]
-    if bad:
-        raise ValueError(f"joints {bad} out of range for D={d} joints")
-    return sel
-
-
-def _joint_names(joint_names: Sequence[str]) -> list[str]:
-    names = [str(n) for n in joint_names]
-    if not names:
-        raise ValueError("joint_names must not be empty (it defines D, the number of joints)")
-    return names
-
-
-def _snapshot_arrays(snapshots: Sequence[Snapshot], n: int, d: int, fields: Sequence[str]):
-    """Validate that the given fields of every snapshot have shape (n, d); a list of
-    {field: (n, d) array}, one per snapshot."""
-    if len(snapshots) == 0:
-        raise ValueError("snapshots must not be empty")
-    out = []
-    for i, snap in enumerate(snapshots):
-        who = f"snapshot {i} ({snap.label!r})"
-        _style(who, snap.style)
-        arrays = {}
-        for field in fields:
-            arr = _array(f"{who}.{field}", getattr(snap, field), 2)
-            if arr.shape != (n, d):
-                raise ValueError(
-                    f"{who}.{field} has shape {arr.shape}, expected (N, D) = ({n}, {d}) "
-                    f"with N = len(t) and D = len(joint_names)"
-                )
-            arrays[field] = arr
-        out.append(arrays)
-    return out
-
-
-def _marks(marks: Sequence[TimeMark]) -> list[TimeMark]:
-    """Validate the time marks: a list of TimeMark with float t."""
-    out = []
-    for k, m in enumerate(marks):
-        if not 2 <= len(m) <= 4:
-            raise ValueError(f"marks[{k}] must be (label, t[, style[, joint]]), got {m!r}")
-        mark = TimeMark(*m)
-        if mark.style is not None:
-            _style(f"marks[{k}]", mark.style)
-        joint = None if mark.joint is None else int(mark.joint)
-        out.append(mark._replace(label=str(mark.label), t=float(mark.t), joint=joint))
-    return out
-
-
-def _limits(limits, d: int) -> list[tuple[float, float] | None]:
-    """Validate D joint limits: (lo, hi) [rad] or None (unlimited) per joint."""
-    if limits is None:
-        return [None] * d
-    if len(limits) != d:
-        raise ValueError(f"limits must have D = {d} entries ((lo, hi) or None), got {len(limits)}")
-    out = []
-    for j, lim in enumerate(limits):
-        if lim is None:
-            out.append(None)
-            continue
-        if len(lim) != 2:
-            raise ValueError(f"limits[{j}] must be (lo, hi) or None, got {lim!r}")
-        out.append((float(lim[0]), float(lim[1])))
-    return out
-
-
-@contextmanager
-def _figure(path: str | os.PathLike, width_in: float, height_in: float) -> Iterator[Figure]:
-    """A constrained-layout figure under :data:`RC`, saved to path and closed on exit."""
-    with matplotlib.rc_context(RC):
-        fig = Figure(figsize=(min(width_in, MAX_WIDTH_IN), height_in), dpi=DPI, layout="constrained")
-        yield fig
-        _save(fig, path)  # a pyplot-free Figure: nothing to close, garbage-collected like any object
-
-
-def _save(fig, path: str | os.PathLike) -> None:
-    """Save ``fig`` as a PNG atomically (a unique temporary file renamed over ``path``): a reader
-    or a killed process finds the old figure or the new one, whole."""
-    from pi2jax.files import rundir
-
-    parent = os.path.dirname(os.fspath(path))
-    if parent:
-        os.makedirs(parent, exist_ok=True)
-    with rundir.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=DPI, format="png")
-
-
-def _grid(n_panels: int, max_cols: int = MAX_COLUMNS) -> tuple[int, int]:
-    """(rows, cols): a single row up to max_cols panels, otherwise two or more rows
-    (5 or 6 panels: 2 x 3, 7 or 8: 2 x 4)."""
-    if n_panels <= max_cols:
-        return 1, n_panels
-    cols = min(max_cols, math.ceil(n_panels / 2))
-    return math.ceil(n_panels / cols), cols
-
-
-def _panel_width(ncol: int) -> float:
-    """Width of a row of ncol panels [in], at most MAX_WIDTH_IN."""
-    return min(COLUMN_WIDTH_IN * ncol, MAX_WIDTH_IN)
-
-
-def _by_zorder(snapshots, arrays):
-    """(snapshot, arrays) pairs, the lowest zorder (thick, final) first."""
-    pairs = list(zip(snapshots, arrays))
-    return sorted(pairs, key=lambda p: STYLES[p[0].style]["zorder"])
-
-
-def _mark_style(style: str | None) -> dict:
-    if style is None:
-        return EVENT_STYLE
-    return dict(color=STYLES[style]["color"], linestyle="-.", linewidth=MARK_WIDTHS[style],
-                zorder=MARK_ZORDER)
-
-
-def _draw_marks(ax, marks: Sequence[TimeMark], j: int | None = None) -> None:
-    """The marks of joint j's panel (those of every joint, and j's own), or of a panel of no
-    joint (j None: every mark)."""
-    for m in marks:
-        if j is None or m.joint is None or m.joint == j:
-            ax.axvline(m.t, gid=m.label, **_mark_style(m.style))
-
-
-def _draw_limits(ax, limit: tuple[float, float] | None, data: np.ndarray) -> bool:
-    """Horizontal lines at the joint limits within LIMIT_NEAR_RAD of data (any shape);
-    True when one was drawn."""
-    finite = data[np.isfinite(data)]
-    if limit is None or finite.size == 0:
-        return False
-    lo, hi = finite.min() - LIMIT_NEAR_RAD, finite.max() + LIMIT_NEAR_RAD
-    near = [v for v in limit if lo <= v <= hi]
-    for v in near:
-        ax.axhline(v, gid="joint limit", **LIMIT_STYLE)
-    return bool(near)
-
-
-def _snapshot_handles(styles_labels, reference: bool = False, via: bool = False,
-                      marks: Sequence[TimeMark] = (), limit: bool = False):
-    """Legend handles: the snapshots (initial first), then the reference, via-points,
-    time marks (one per label) and joint limits."""
-    handles = [Line2D([], [], label=label, **_style(label, style))
-               for label, style in styles_labels]
-    if reference:
-        seen_in_legend = {**_reference_style(STYLES["thick"]), "alpha": 0.75, "linewidth": 2.5}
-        handles.append(Line2D([], [], label="reference $q_d$ (faint)", **seen_in_legend))
-    if via:
-        handles.append(Line2D([], [], label="via-point", **VIA_POINT_STYLE))
-    seen = set()
-    for m in marks:
-        if m.label not in seen:
-            seen.add(m.label)
-            handles.append(Line2D([], [], label=m.label, **_mark_style(m.style)))
-    if limit:
-        handles.append(Line2D([], [], label="joint limit", **LIMIT_STYLE))
-    return handles
-
-
-def _legend(fig, handles, spare=None) -> None:
-    """The legend in the spare axis (a hidden panel of the grid) if given, else below."""
-    if spare is not None:
-        spare.axis("off")
-        spare.legend(handles=handles, loc="center", frameon=False)
-        return
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4),
-               frameon=False)
-
-
-def _labels(snapshots) -> list[tuple[str, str]]:
-    return [(s.label, s.style) for s in snapshots]
 
 
 # --------------------------------------------------------------------------- learning curve
@@ -359,19 +88,6 @@ def _history_columns(history: Mapping[str, np.ndarray], keys: Sequence[str]) -> 
     if lengths[keys[0]] == 0:
         raise ValueError("history columns are empty (U=0)")
     return cols
-
-
-def _finish_panels(fig: Figure, axes, n_used: int, title: str | None) -> None:
-    """A grid of per-task panels: the unused ones hidden, the legend on the first, the title above."""
-    for ax in list(axes.flat)[n_used:]:
-        ax.set_visible(False)
-    axes.flat[0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-
-
-def _positive(v: np.ndarray) -> np.ndarray:
-    return np.where(np.isfinite(v) & (v > 0), v, np.nan)
 
 
 def _draw_log_panel(ax, xs, cols, components, marker) -> None:
@@ -582,13 +298,6 @@ def _draw_angles(ax, t, snapshots, arrays, j, vias, limit, marks) -> bool:
     data = np.concatenate([np.concatenate([a["q"][:, j], a["q_d"][:, j]]) for a in arrays])
     ax.grid(True, alpha=0.3)
     return _draw_limits(ax, limit, data)
-
-
-def _reference_style(st: dict) -> dict:
-    """The faint reference line of a snapshot style: same colour and dashes, at most 1.6
-    wide, below every measured line."""
-    return {**st, "alpha": REFERENCE_ALPHA, "linewidth": min(st["linewidth"], REFERENCE_WIDTH),
-            "zorder": REFERENCE_ZORDER}
 
 
 def _via_points(via_points, d: int) -> list[tuple[int, float, float]]:
@@ -878,153 +587,4 @@ def end_effector_paths(snapshots_xyz: Sequence[tuple[str, np.ndarray, str]],
         _legend(fig, handles)
         if title:
             fig.suptitle(title)
-    return fig
-
-
-#: Line properties of the throughput benchmark's methods.
-METHOD_STYLES: dict[str, dict] = {
-    "pi2jax-mjx": dict(color="tab:blue", marker="o", linestyle="-"),
-    "pi2jax-mujoco": dict(color="tab:green", marker="s", linestyle="-"),
-    "numpy-loop": dict(color="tab:red", marker="v", linestyle="--"),
-    "c-floor": dict(color="black", marker="D", linestyle=":"),
-}
-
-
-def _tasks_and_methods(entries: Sequence[Mapping], keys: Sequence[str], figure: str, noun: str):
-    """(tasks, methods) of a benchmark figure's entries, each in order of first appearance;
-    ValueError (one line) when there are none or one lacks a key."""
-    if not entries:
-        raise ValueError(f"{figure}: no {noun}s to plot")
-    for key in keys:
-        if any(key not in e for e in entries):
-            raise ValueError(f"{figure}: every {noun} needs {key!r}")
-    return list(dict.fromkeys(e["task"] for e in entries)), list(dict.fromkeys(e["method"] for e in entries))
-
-
-def throughput(rows: Sequence[Mapping], path: str | os.PathLike, *,
-               title: str | None = None) -> Figure:
-    """Roll-out steps/s against K (log-log), one panel per task, one line per method.
-
-    rows: dicts with "task", "method", "K" and "steps_per_s" (benchmarks/throughput.py's
-    results). Returns the saved and closed figure.
-    """
-    tasks, methods = _tasks_and_methods(rows, ("task", "method", "K", "steps_per_s"), "throughput", "row")
-    n_rows, n_cols = _grid(len(tasks))
-    with _figure(path, _panel_width(n_cols), ROW_HEIGHT_IN * n_rows + 0.4) as fig:
-        axes = fig.subplots(n_rows, n_cols, squeeze=False)
-        for ax, task in zip(axes.flat, tasks):
-            for method in methods:
-                pts = sorted((r["K"], r["steps_per_s"]) for r in rows
-                             if r["task"] == task and r["method"] == method)
-                if pts:
-                    k, sps = zip(*pts)
-                    ax.loglog(k, sps, label=method, **METHOD_STYLES.get(method, {}))
-            ax.set_title(task)
-            ax.set_xlabel("roll-outs per update K")
-            ax.set_ylabel("roll-out steps / s")
-            ax.grid(True, which="both", alpha=0.3)
-        _finish_panels(fig, axes, len(tasks), title)
-    return fig
-
-
-def _optimizer_panels(curves, path, title, required, name, ylabel, draw) -> Figure:
-    """One log-scale panel per task of benchmarks/optimizers.py's curves, one colour per method,
-    dotted lines at each curve's "budget" marks; ``draw(ax, curve, xs, color)`` draws a curve."""
-    tasks, methods = _tasks_and_methods(curves, required, name, "curve")
-    colors = {m: f"C{i % 10}" for i, m in enumerate(methods)}
-    n_rows, n_cols = _grid(len(tasks), 3)
-    with _figure(path, _panel_width(n_cols), ROW_HEIGHT_IN * n_rows + 0.6) as fig:
-        axes = fig.subplots(n_rows, n_cols, squeeze=False)
-        for ax, task in zip(axes.flat, tasks):
-            for c in (c for c in curves if c["task"] == task):
-                draw(ax, c, _array("counts", c["counts"], 1), colors[c["method"]])
-                for mark in np.atleast_1d(c.get("budget") or []):
-                    ax.axvline(mark, color="0.5", linestyle=":", linewidth=0.8)
-            ax.set_yscale("log")
-            ax.set_title(task)
-            ax.set_xlabel("roll-outs spent")
-            ax.set_ylabel(ylabel)
-            ax.grid(True, which="major", alpha=0.3)
-        _finish_panels(fig, axes, len(tasks), title)
-    return fig
-
-
-def optimizer_curves(curves: Sequence[Mapping], path: str | os.PathLike, *, title: str | None = None) -> Figure:
-    """Learning curves of several optimizers on several tasks (benchmarks/optimizers.py): one panel
-    per task, cost of the noiseless mean (log) against the roll-outs spent, median and interquartile
-    band over seeds per method; dotted lines at the budgets.
-
-    curves: dicts with "task", "method", "counts" (G + 1,) roll-outs spent, "costs" (S, G + 1) and
-    optionally "budget" (one count or several: dotted lines). Returns the saved and closed figure.
-    """
-    def draw(ax, c, xs, color):
-        cost = _array("costs", c["costs"], 2)
-        if cost.shape[1] != xs.shape[0]:
-            raise ValueError(f"optimizer_curves: costs must be (S, {xs.shape[0]}), got {cost.shape}")
-        cost = np.where(np.isfinite(cost), cost, np.nan)
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            q25, q50, q75 = np.nanpercentile(cost, [25, 50, 75], axis=0)
-        ax.fill_between(xs, _positive(q25), _positive(q75), color=color, alpha=0.2, linewidth=0)
-        ax.plot(xs, _positive(q50), color=color, linewidth=1.5, label=c["method"])
-
-    return _optimizer_panels(curves, path, title, ("task", "method", "counts", "costs"), "optimizer_curves",
-                             "cost of the mean", draw)
-
-
-def optimizer_exploration(curves: Sequence[Mapping], path: str | os.PathLike, *,
-                          title: str | None = None) -> Figure:
-    """The exploration of several optimizers on several tasks (benchmarks/optimizers.py): one panel
-    per task, the variance each method explores with (log), over the task's sigma^2 of the group,
-    against the roll-outs spent; one colour per method, a solid line for the trajectory group and
-    a dashed one for the gains; dotted lines at the budgets.
-
-    curves: dicts with "task", "method", "counts" (G + 1,), "exploration" {group: (G,)} (the
-    median over seeds before each generation) and optionally "budget". Returns the saved and
-    closed figure."""
-    styles = {"traj": "-", "gain": "--"}
-
-    def draw(ax, c, xs, color):
-        for group, values in (c["exploration"] or {}).items():
-            v = _array("exploration", values, 1)
-            if v.shape[0] != xs.shape[0] - 1:
-                raise ValueError(f"optimizer_exploration: exploration[{group!r}] must be "
-                                 f"({xs.shape[0] - 1},), got {v.shape}")
-            ax.plot(xs[:-1], _positive(v), color=color, linewidth=1.2, linestyle=styles.get(group, ":"),
-                    label=f"{c['method']} {group}")
-
-    return _optimizer_panels(curves, path, title, ("task", "method", "counts", "exploration"),
-                             "optimizer_exploration", "exploration / task's σ²", draw)
-
-
-def success_against_error(panels: Sequence[Mapping], path: str | os.PathLike, *,
-                          title: str | None = None) -> Figure:
-    """Success against error magnitude (benchmarks/randomized.py): one panel per kind of error,
-    the share of policies that succeed against the error's value (0: the nominal model), one line
-    per training (e.g. nominal, randomised).
-
-    panels: dicts with "name" (the panel's title), "xlabel", "x" (P,) the error values and
-    "series" {label: (P,) success shares in [0, 1]}. Returns the saved and closed figure."""
-    if not panels:
-        raise ValueError("success_against_error: no panels to plot")
-    labels = list(dict.fromkeys(label for p in panels for label in p["series"]))
-    styles = {label: dict(color=f"C{i % 10}", marker="os^v"[i % 4]) for i, label in enumerate(labels)}
-    n_rows, n_cols = _grid(len(panels), 4)
-    with _figure(path, _panel_width(n_cols), ROW_HEIGHT_IN * n_rows + 0.6) as fig:
-        axes = fig.subplots(n_rows, n_cols, squeeze=False)
-        for ax, panel in zip(axes.flat, panels):
-            x = _array("x", panel["x"], 1)
-            order = np.argsort(x)
-            for label, values in panel["series"].items():
-                y = _array(f"series[{label!r}]", values, 1)
-                if y.shape != x.shape:
-                    raise ValueError(f"success_against_error: series {label!r} of {panel['name']!r} "
-                                     f"must be {x.shape}, got {y.shape}")
-                ax.plot(x[order], y[order], label=label, linewidth=1.3, **styles[label])
-            ax.set_ylim(-0.05, 1.05)
-            ax.set_title(panel["name"])
-            ax.set_xlabel(panel.get("xlabel", "error"))
-            ax.set_ylabel("policies that succeed")
-            ax.grid(True, alpha=0.3)
-        _finish_panels(fig, axes, len(panels), title)
     return fig

@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pi2jax.figures.plots import Figure  # the one module that imports matplotlib
+from pi2jax.figures.plots import Figure  # matplotlib stays in the figures layer
 
 from pi2jax.figures.plots import (Snapshot, end_effector_paths, gain_schedules, learning_curve,
                                   learning_curve_seeds, object_angle, trajectories)
