@@ -43,7 +43,7 @@ def cost(record, plan, c, dt):
 
 def via_errors(q, c) -> dict:
     """{"via_error_<joint>": |q_joint(t_via) - target| [rad]} of joint angles q: (N, D), with the
-    task's cost numbers c (its via-point steps, joints and targets)."""
+    task's cost numbers c (its via-point steps, joints and angles)."""
     q = np.asarray(q)
     return {f"via_error_{JOINTS[int(j)]}": float(abs(q[int(s), int(j)] - float(v)))
             for s, j, v in zip(np.asarray(c["via_step"]), np.asarray(c["via_joint"]),
