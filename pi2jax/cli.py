@@ -32,6 +32,20 @@ def bounded_int(minimum: int, maximum: int | None = None):
     return parse
 
 
+def core_list(text):
+    """An argparse type: CPU core numbers as "0-3", "0,2" or "0-1,4" -> (0, 1, 4)."""
+    cores = set()
+    for part in text.split(","):
+        first, dash, last = part.strip().partition("-")
+        if not first.isdigit() or (dash and not last.isdigit()):
+            raise argparse.ArgumentTypeError(f"expected core numbers like 0-3 or 0,2, got {text!r}")
+        a, b = int(first), int(last) if dash else int(first)
+        if b < a:
+            raise argparse.ArgumentTypeError(f"a range must go up, got {part.strip()!r}")
+        cores.update(range(a, b + 1))
+    return tuple(sorted(cores))
+
+
 def registered(registry):
     """An argparse type: a name of ``registry`` (:class:`pi2jax.base.registry.Registry`) or a
     ``module.path:Class``, checked without importing anything."""

@@ -44,6 +44,7 @@ class Setup(NamedTuple):
     num_processes: int | None
     process_id: int | None
     timeout: int
+    cores: tuple[int, ...] | None = None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,20 +62,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--timeout", type=cli.bounded_int(1), default=None, metavar="SECONDS",
                    help=f"how long the processes wait for one that does not connect or stops "
                         f"answering before they end the run (default {DEFAULT_TIMEOUT})")
+    g.add_argument("--cores", type=cli.core_list, default=None, metavar="LIST",
+                   help="the CPU cores this process computes on, e.g. 0-3 or 0,2 (XLA's threads, one "
+                        "per core, bound to them); default: every core it may use")
 
 
 def from_args(args) -> Setup | None:
     """The :class:`Setup` the flags give, None for a run in one process; ValueError (one line) for
     flags that do not fit together."""
     given = [f for f, v in (("--num-processes", args.num_processes), ("--process-id", args.process_id),
-                            ("--timeout", args.timeout)) if v is not None]
+                            ("--timeout", args.timeout), ("--cores", args.cores)) if v is not None]
     if args.coordinator is None:
         if given:
             raise ValueError(f"{given[0]} needs --coordinator HOST:PORT (or --coordinator auto)")
         return None
     timeout = args.timeout or DEFAULT_TIMEOUT
     if args.coordinator == "auto":
-        return Setup(None, args.num_processes, args.process_id, timeout)
+        return Setup(None, args.num_processes, args.process_id, timeout, args.cores)
     host, sep, port = args.coordinator.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise ValueError(f"--coordinator must be HOST:PORT with a port 1-65535 (or auto), got {args.coordinator!r}")
@@ -82,7 +86,7 @@ def from_args(args) -> Setup | None:
         raise ValueError("--coordinator HOST:PORT needs --num-processes P and --process-id I")
     if args.process_id >= args.num_processes:
         raise ValueError(f"--process-id must be below --num-processes {args.num_processes}, got {args.process_id}")
-    return Setup(args.coordinator, args.num_processes, args.process_id, timeout)
+    return Setup(args.coordinator, args.num_processes, args.process_id, timeout, args.cores)
 
 
 class _State:
@@ -114,9 +118,20 @@ def initialize(setup: Setup | None, prog: str) -> None:
     import signal
 
     on_term = signal.getsignal(signal.SIGTERM)
+    allowed = os.sched_getaffinity(0)
     try:
         jax.distributed.initialize(**kwargs, initialization_timeout=setup.timeout,
                                    heartbeat_timeout_seconds=setup.timeout + _HEARTBEAT_MARGIN)
+        if setup.cores:
+            # XLA's CPU client makes one thread per core this thread may use, and they inherit
+            # its affinity: bound to the cores given. The threads made later (gloo's, Python's)
+            # may run anywhere, so that a collective never waits for a busy core.
+            os.sched_setaffinity(0, setup.cores)
+            jax.devices()
+    except OSError as err:  # a core this process may not use
+        _State.setup = None
+        raise ValueError(f"--cores {','.join(map(str, setup.cores))}: {err.strerror}; this process "
+                         f"may use cores {_ranges(sorted(allowed))}") from None
     except Exception as err:  # a timeout, an address in use, no cluster found: one line
         _State.setup = None
         text = str(err).strip().splitlines()
@@ -124,11 +139,25 @@ def initialize(setup: Setup | None, prog: str) -> None:
         raise ValueError(f"could not start process {setup.process_id if setup.process_id is not None else '?'} "
                          f"of a run with {where} within {setup.timeout} s: "
                          f"{text[0] if text else type(err).__name__}") from None
+    finally:
+        os.sched_setaffinity(0, allowed)
     if on_term is not None and threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, on_term)  # JAX's preemption notifier took SIGTERM: the CLI's again
     _State.setup = setup._replace(num_processes=jax.process_count(), process_id=jax.process_index())
     _State.watchdog = _Watchdog(prog, _State.setup)
     _State.watchdog.start()
+
+
+def _ranges(cores: list[int]) -> str:
+    """[0, 1, 2, 5] -> "0-2,5"."""
+    parts, start = [], None
+    for i, c in enumerate(cores):
+        if start is None:
+            start = c
+        if i + 1 == len(cores) or cores[i + 1] != c + 1:
+            parts.append(f"{start}" if start == c else f"{start}-{c}")
+            start = None
+    return ",".join(parts)
 
 
 RENDEZVOUS_OFFSET = 1  # the rendezvous listens on the coordinator's port + 1
@@ -265,6 +294,26 @@ def barrier(name: str) -> None:
     client.key_value_set(f"pi2jax/barrier/{name}/{s.process_id}", "1")
     while len(client.key_value_dir_get(f"pi2jax/barrier/{name}/")) < s.num_processes:
         time.sleep(0.05)
+
+
+@contextlib.contextmanager
+def own_cache_entries():
+    """Within the block, this process writes what it compiles to JAX's persistent cache, as
+    process 0 does. JAX writes entries from process 0 only (``jax._src.compiler._cache_write``),
+    but on a CPU each process's cache key is its own (the key hashes the devices' topology, whose
+    fingerprint differs between the processes), so without this every process but 0 compiles the
+    iteration again in every warm run while process 0 waits for it. The entries are distinct files:
+    no two processes write one. Nothing in one process, or on process 0."""
+    if _State.setup is None or _State.setup.process_id == 0:
+        yield
+        return
+    from jax._src import distributed as jd
+
+    saved, jd.global_state.process_id = jd.global_state.process_id, 0
+    try:
+        yield
+    finally:
+        jd.global_state.process_id = saved
 
 
 class _NoLock:

@@ -2,7 +2,8 @@
 over P processes on this machine (docs/cluster.md).
 
 The processes talk over loopback (127.0.0.1) on a free port, each with ``JAX_NUM_CPU_DEVICES`` set to
-``--devices-per-process``; process 0's output is this command's, the others' is kept and shown only
+``--devices-per-process`` and, unless ``--no-bind-cores``, its share of the cores
+(:func:`core_shares`, passed as ``--cores``); process 0's output is this command's, the others' is kept and shown only
 when one of them fails. SIGINT and SIGTERM are passed on to every process (each is in a session of
 its own, so a terminal's Ctrl-C reaches them through here only). When one process ends with a
 non-zero status, the others are stopped (SIGTERM, then SIGKILL after a few seconds), one line says
@@ -24,14 +25,14 @@ import time
 from pi2jax import cli
 
 PROG = "python -m pi2jax.launch"
-OWN = ("--coordinator", "--num-processes", "--process-id", "--timeout")  # set here, not in TRAIN-ARGUMENTS
+OWN = ("--coordinator", "--num-processes", "--process-id", "--timeout", "--cores")  # set here, not in TRAIN-ARGUMENTS
 GRACE_S = 5.0  # between SIGTERM and SIGKILL for the processes left when one has failed
 
 
 def parser() -> argparse.ArgumentParser:
     p = cli.Parser(prog=PROG, description="Run python -m pi2jax.train over several processes on this machine.",
                    usage=f"{PROG} [-h] [--processes P] [--devices-per-process D] [--port PORT] "
-                         "[--timeout SECONDS] -- TRAIN-ARGUMENTS")
+                         "[--timeout SECONDS] [--no-bind-cores] -- TRAIN-ARGUMENTS")
     p.add_argument("--processes", type=cli.bounded_int(1, 1024), default=2, metavar="P",
                    help="number of processes (default 2)")
     p.add_argument("--devices-per-process", type=cli.bounded_int(1, 1024), default=1, metavar="D",
@@ -41,6 +42,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=cli.bounded_int(1), default=None, metavar="SECONDS",
                    help="how long the processes wait for one that does not connect or stops answering "
                         "(python -m pi2jax.train --timeout; default its own)")
+    p.add_argument("--bind-cores", action=argparse.BooleanOptionalAction, default=True,
+                   help="give each process its share of this machine's cores (python -m pi2jax.train "
+                        "--cores; default), as a cluster's scheduler binds its tasks")
     p.add_argument("train", nargs=argparse.REMAINDER, metavar="TRAIN-ARGUMENTS",
                    help="after --: the arguments of python -m pi2jax.train")
     return p
@@ -73,6 +77,15 @@ def _train_args(p: argparse.ArgumentParser, rest: list[str]) -> list[str]:
         if name in OWN:
             p.error(f"{name} is set by {PROG} for each process; leave it out of the train arguments")
     return rest
+
+
+def core_shares(cores: list[int], processes: int) -> list[list[int]]:
+    """Each process's cores: ``cores`` cut into ``processes`` runs as even as they go; with more
+    processes than cores, process i shares core i mod n with the others given it."""
+    n = len(cores)
+    if processes > n:
+        return [[cores[i % n]] for i in range(processes)]
+    return [cores[i * n // processes:(i + 1) * n // processes] for i in range(processes)]
 
 
 def _status(code: int) -> str:
@@ -111,9 +124,12 @@ def main(argv=None) -> int:
 
     previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
+        shares = core_shares(sorted(os.sched_getaffinity(0)), args.processes) if args.bind_cores else None
         for i in range(args.processes):
             cmd = [sys.executable, "-m", "pi2jax.train", *train, "--coordinator", f"127.0.0.1:{port}",
                    "--num-processes", str(args.processes), "--process-id", str(i), *extra]
+            if shares is not None:
+                cmd += ["--cores", ",".join(map(str, shares[i]))]
             quiet = {} if i == 0 else dict(stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
             procs.append(subprocess.Popen(cmd, env=env, start_new_session=True,
                                           preexec_fn=_die_with_parent, **quiet))

@@ -441,7 +441,6 @@ class _Run(NamedTuple):
 
 def _train(run: _Run, state, key, t_start: float) -> int:
     """Compile, make the updates from ``state`` and ``key``, write the final files; the exit code."""
-    import jax
     import numpy as np
 
     from pi2jax.learner import iteration as it
@@ -453,7 +452,9 @@ def _train(run: _Run, state, key, t_start: float) -> int:
     batched = n_seeds > 1
     seeds = rec.seeds
     start = rec.start
-    step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None, export_dir=run.export_dir)
+    with distributed.own_cache_entries():  # several processes: a warm run compiles on none of them
+        step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None,
+                                    export_dir=run.export_dir)
     signals.defer()  # from here on a signal stops the run after the current update
     distributed.barrier("compiled")  # several processes: the first update starts together
     if distributed.agree(bool(signals.received)):  # one that arrived during compilation, swallowed there
@@ -471,7 +472,7 @@ def _train(run: _Run, state, key, t_start: float) -> int:
           f"{' (lowered iteration from the cache)' if step.from_export else ''}", file=sys.stderr)
 
     def save_checkpoint(next_call):
-        rec.save_checkpoint(config=config.to_json(), state=jax.device_get(state), key=key,
+        rec.save_checkpoint(config=config.to_json(), state=step.fetch(state), key=key,
                             next_call=next_call, runtime=runtime)
 
     # Call u reports the noiseless roll-out of the policy it starts from (theta after u updates) and
@@ -483,10 +484,10 @@ def _train(run: _Run, state, key, t_start: float) -> int:
         key, sub = _split(key, batched)
         new_state, metrics = step(state, sub)
         stopping = distributed.agree(bool(signals.received))  # read once (process 0's, with several): a signal arriving below must not find a stale evaluation
-        m = jax.device_get(metrics._replace(evaluation=None))
+        m = step.fetch(metrics._replace(evaluation=None))  # every process: a collective with several
         skipped = rec.record(u, m, time.perf_counter() - t0)
         if rec.wants_evaluation(u) or stopping:
-            rec.evaluated(u, jax.device_get(metrics.evaluation))
+            rec.evaluated(u, step.fetch(metrics.evaluation))
         if batched:
             _progress(u, updates, float(np.nanmedian(m.cost)), {}, label=f"median cost of {n_seeds} seeds")
         else:
@@ -508,7 +509,7 @@ def _train(run: _Run, state, key, t_start: float) -> int:
         sys.stderr.write("\n")
 
     # The final writes, under the same handling: a signal now waits for them to be finished.
-    summary = rec.finish(task, jax.device_get(state.theta), compile_s=compile_s, updates_s=train_s,
+    summary = rec.finish(task, step.fetch(state.theta), compile_s=compile_s, updates_s=train_s,
                          task_ref=config.task)
     if not args.no_plots:
         _figures(rec, task, rec.snapshots)

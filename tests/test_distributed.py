@@ -23,14 +23,15 @@ ROOT = Path(__file__).resolve().parents[1]
 TRAIN = [sys.executable, "-m", "pi2jax.train", "--task", "phantom_viapoint", "--no-plots"]
 
 
-def _env(devices: int) -> dict:
-    env = dict(os.environ, JAX_NUM_CPU_DEVICES=str(devices))
+def _env(devices: int, **extra) -> dict:
+    env = dict(os.environ, JAX_NUM_CPU_DEVICES=str(devices), **extra)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
     return env
 
 
-def _run(cmd, devices, timeout=600):
-    return subprocess.run(cmd, cwd=ROOT, env=_env(devices), capture_output=True, text=True, timeout=timeout)
+def _run(cmd, devices, timeout=600, **env):
+    return subprocess.run(cmd, cwd=ROOT, env=_env(devices, **env), capture_output=True, text=True,
+                          timeout=timeout)
 
 
 def _history(path: Path) -> list[dict]:
@@ -60,10 +61,15 @@ def test_two_processes_give_the_files_of_two_devices(tmp_path, extra):
     assert any(LAUNCH_DEMO == cmd for path, _, cmd in all_commands() if path == "docs/cluster.md")
     demo = shlex.split(LAUNCH_DEMO)
     assert demo[0] == "python" and demo[-2] == "--out"
-    two = _run([sys.executable, *demo[1:-2], *extra, "--out", str(tmp_path / "two")], devices=1)
+    cache = tmp_path / "cache"  # empty: what the 2 processes compile is written there
+    two = _run([sys.executable, *demo[1:-2], *extra, "--out", str(tmp_path / "two")], devices=1,
+               PI2JAX_CACHE_DIR=str(cache))
     assert two.returncode == 0, two.stderr[-2000:]
     assert "(2 devices)" in two.stderr  # process 0's start-up line: the mesh spans both processes
     assert not list((tmp_path / "two").glob("**/.*.tmp"))
+    # each process's compiled iteration in the cache (JAX alone writes process 0's only): a warm
+    # run compiles on neither
+    assert len(list(cache.glob("jit_call-*"))) == 2, sorted(p.name for p in cache.iterdir())
     if extra:
         for d in ("seed_0", "seed_1"):
             _same_files(tmp_path / "one" / d, tmp_path / "two" / d)
@@ -127,6 +133,7 @@ def test_a_killed_process_ends_the_other_with_one_line(tmp_path):
     (["--port", "70000", "--", "--task", "phantom_viapoint"], "--port: must be <= 65535"),
     (["--devices-per-process", "x", "--", "--task", "phantom_viapoint"], "expected an integer"),
     (["--processes", "2", "--task", "phantom_viapoint"], "unrecognized arguments"),
+    (["--", "--task", "phantom_viapoint", "--cores", "1"], "--cores is set by"),
 ])
 def test_launcher_bad_arguments(argv, says):
     run = _run([sys.executable, "-m", "pi2jax.launch", *argv], devices=1, timeout=60)
@@ -141,11 +148,19 @@ def test_launcher_bad_arguments(argv, says):
     (["--coordinator", "127.0.0.1:1234", "--num-processes", "2"], "needs --num-processes P and --process-id I"),
     (["--coordinator", "127.0.0.1:1234", "--num-processes", "2", "--process-id", "2"], "below --num-processes 2"),
     (["--coordinator", "localhost", "--num-processes", "2", "--process-id", "0"], "HOST:PORT"),
+    (["--cores", "0"], "--cores needs --coordinator"),
+    (["--coordinator", "127.0.0.1:1234", "--num-processes", "1", "--process-id", "0", "--cores", "0-x"],
+     "expected core numbers like 0-3 or 0,2"),
+    (["--coordinator", "127.0.0.1:1234", "--num-processes", "1", "--process-id", "0", "--cores", "3-1"],
+     "a range must go up"),
 ])
 def test_train_distributed_flag_errors(argv, says, capsys, tmp_path):
     from pi2jax import train
 
-    code = train.main(["--task", "phantom_viapoint", "--out", str(tmp_path / "x"), *argv])
+    try:
+        code = train.main(["--task", "phantom_viapoint", "--out", str(tmp_path / "x"), *argv])
+    except SystemExit as end:  # argparse's own errors
+        code = end.code
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and says in err, err
     assert not (tmp_path / "x").exists()
@@ -182,3 +197,26 @@ def test_a_successful_end_stops_the_watchdog_before_python_finalizes(monkeypatch
     assert distributed.finish(0) == 0
     assert not watchdog.is_alive()
     assert not distributed.active()
+
+
+def test_core_lists_and_shares():
+    from pi2jax import cli
+    from pi2jax.launch import core_shares
+
+    assert cli.core_list("0-2,5") == (0, 1, 2, 5) and cli.core_list("3,1,1") == (1, 3)
+    assert core_shares([0, 1], 2) == [[0], [1]]
+    assert core_shares([0, 1, 2, 3, 4], 2) == [[0, 1], [2, 3, 4]]
+    assert core_shares([0, 1], 4) == [[0], [1], [0], [1]]  # oversubscribed: two share each core
+
+
+@pytest.mark.slow
+def test_a_core_this_process_may_not_use_is_one_line(tmp_path):
+    """--cores naming a core outside the process's affinity: one line, exit 2, no run."""
+    bad = max(os.sched_getaffinity(0)) + 1
+    run = _run([*TRAIN, "--coordinator", f"127.0.0.1:{_free_port()}", "--num-processes", "1",
+                "--process-id", "0", "--cores", str(bad), "--out", str(tmp_path / "x")], devices=1,
+               timeout=120)
+    assert run.returncode == 2, run.stderr[-2000:]
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"--cores {bad}: " in lines[0] and "may use cores" in lines[0], run.stderr
+    assert not (tmp_path / "x").exists()

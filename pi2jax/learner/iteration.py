@@ -258,6 +258,10 @@ class CompiledIteration:
     the model's pytree in Python (about 1 ms per call, a tenth of an iteration at small K), and calls
     go through jit's C++ dispatch (an ahead-of-time ``Compiled`` object checks each of the ~240
     arguments in Python, another 1-2 ms).
+    With S learners over a mesh of D devices, D dividing S, the learners' state, keys and metrics
+    stay split over the devices between calls (learner s on device s // (S / D)): an update moves
+    no learner's data between devices or processes, and :meth:`fetch` gathers what the caller
+    reads. Otherwise every input and output is replicated over the mesh.
     compile_s: seconds spent tracing, lowering and compiling (less with the persistent cache).
     export_dir: a directory for the lowered iteration (:mod:`pi2jax.learner.exported`; an engine that ``exports`` only):
     a later process with the same task, code and devices loads it instead of tracing; ``from_export``
@@ -282,19 +286,22 @@ class CompiledIteration:
         def run(leaves, state, key):
             return step(jax.tree.unflatten(treedef, leaves), state, key)
 
-        # With a mesh, every input and output is replicated over it: only the roll-outs inside are
-        # split. (Left free, XLA may shard the elites, and the state one call returns would not be the
-        # next call's input.) Inputs are placed before each call, so that an uncommitted first state and
-        # the committed states returned later hit the same compiled function.
-        replicated = None if mesh is None else jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
-        if mesh is None:
-            self._place = lambda x: x
-        elif replicated.is_fully_addressable:
-            self._place = lambda x: jax.device_put(x, replicated)
-        else:  # a mesh over several hosts (jax.distributed): every process holds the same values
-            self._place = lambda x: jax.tree.map(lambda a: jax.make_array_from_process_local_data(replicated, np.asarray(a)), x)
-        shardings = {} if mesh is None else dict(in_shardings=replicated, out_shardings=replicated)
-        self.task, self._leaves = task, self._place(leaves)
+        # With a mesh, the task is replicated over it; so are one learner's state and metrics (only
+        # its roll-outs inside are split; left free, XLA may shard the elites, and the state one call
+        # returns would not be the next call's input). S learners stay split, each device keeping its
+        # own between calls. Inputs are placed before each call, so that an uncommitted first state
+        # and the committed states returned later hit the same compiled function.
+        P = jax.sharding.PartitionSpec
+        replicated = None if mesh is None else jax.sharding.NamedSharding(mesh, P())
+        split = n_seeds is not None and mesh is not None and n_seeds % mesh.size == 0
+        learners = jax.sharding.NamedSharding(mesh, P(mesh.axis_names[0])) if split else replicated
+        self._place_task = functools.partial(_place, sharding=replicated)
+        self._place = functools.partial(_place, sharding=learners)
+        self._gather = _jit(lambda tree: tree, out_shardings=replicated) \
+            if split and not learners.is_fully_addressable else None
+        shardings = {} if mesh is None else dict(in_shardings=(replicated, learners, learners),
+                                                 out_shardings=learners)
+        self.task, self._leaves = task, self._place_task(leaves)
         t0 = time.perf_counter()
         args = (self._leaves, *self._place(example))
         self._jit, self.from_export = _jit(run, **shardings), False
@@ -313,6 +320,35 @@ class CompiledIteration:
 
     def __call__(self, state: LearnerState, key: jax.Array) -> tuple[LearnerState, Metrics]:
         return self._jit(self._leaves, self._place(state), self._place(key))  # jit's C++ dispatch: faster than the AOT object
+
+    def fetch(self, tree):
+        """NumPy copies of ``tree``, arrays a call returned (state, metrics or parts of them). With
+        the learners split over several processes, every process must call it at the same point
+        (a collective: each receives every learner's values)."""
+        if self._gather is None:
+            return jax.device_get(tree)
+        leaves, treedef = jax.tree.flatten(tree)
+        split = [isinstance(a, jax.Array) and not a.is_fully_addressable for a in leaves]
+        gathered = iter(self._gather([a for a, s in zip(leaves, split) if s]))
+        return treedef.unflatten([np.asarray(next(gathered).addressable_data(0)) if s else np.asarray(a)
+                                  for a, s in zip(leaves, split)])
+
+
+def _place(tree, sharding):
+    """``tree``'s arrays on ``sharding`` (None: as they are); an array already there is not copied.
+    Over several processes every process gives the whole value, and keeps the parts on its devices."""
+    if sharding is None:
+        return tree
+    if sharding.is_fully_addressable:
+        return jax.device_put(tree, sharding)
+
+    def place(a):
+        if isinstance(a, jax.Array) and a.sharding == sharding:
+            return a
+        host = np.asarray(a)
+        return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+    return jax.tree.map(place, tree)
 
 
 jit_evaluate = _jit(evaluate)
