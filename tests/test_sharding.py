@@ -1,5 +1,7 @@
 """The K roll-outs split over local CPU devices (conftest asks JAX for 2) give the unsharded result."""
 
+import re
+
 import jax
 import numpy as np
 import pytest
@@ -60,3 +62,32 @@ def test_compiled_iteration_takes_back_its_own_state_with_elites(dwell_task):
 def test_one_device_means_no_mesh():
     assert rollout_mesh(1) is None
     assert rollout_mesh(devices=jax.devices()[:1]) is None
+
+
+def test_split_learners_stay_on_their_devices_and_equal_one_device(dwell_task):
+    """S = 2 learners over 2 devices: each call's state and metrics stay split over the devices
+    (an update moves no learner's data: its compiled program holds no collective), the returned state is the next call's input without a
+    recompilation, and after 3 updates ``fetch`` gives what the same learners give on one device."""
+    task, n = dwell_task, 2
+    mesh = rollout_mesh(n)
+    split = it.CompiledIteration(task, mesh, n_seeds=n)
+    alone = it.CompiledIteration(task, None, n_seeds=n)
+    results = []
+    for step in (split, alone):
+        state, key = it.init_seeds(task, n), it.seed_keys(4, n)
+        for _ in range(3):
+            pairs = jax.vmap(jax.random.split)(key)
+            key, sub = pairs[:, 0], pairs[:, 1]
+            state, metrics = step(state, sub)
+        results.append(step.fetch((state, metrics._replace(evaluation=None))))
+    returned = split(state, sub)  # from one device's arrays: placed, then split
+    specs = {leaf.sharding.spec for leaf in jax.tree.leaves(returned)}
+    assert specs == {jax.sharding.PartitionSpec(mesh.axis_names[0])}  # state and metrics alike
+    assert split._jit._cache_size() == 1
+    compiled = split._jit.lower(split._leaves, *split._place((state, sub))).compile().as_text()
+    assert not re.search(r"all-gather|all-reduce|collective-permute|all-to-all", compiled)
+    (s1, m1), (s0, m0) = results
+    assert isinstance(m1.cost, np.ndarray) and m1.cost.shape == (n,)
+    for g in ("traj", "gain"):
+        np.testing.assert_allclose(s1.theta[g], s0.theta[g], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(m1.rollout_costs, m0.rollout_costs, rtol=1e-5)
