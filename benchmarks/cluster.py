@@ -22,8 +22,9 @@ gathering of the update's metrics to every process (``CompiledIteration.fetch``:
 collective of an update), ``pi2jax.distributed.agree`` (a broadcast of process 0's stop flag),
 and a collective of one number per device (gloo's latency, the floor of any collective).
 
-Prints Markdown tables and writes ``benchmarks/results/cluster/<host>-<date and time>.json`` and
-``.md`` with the machine and the versions.
+Prints Markdown tables and writes ``benchmarks/results/cluster/<host>-<date and time>.json`` (with
+each warm run's time per update) and ``.md`` with the machine and the versions; the progress lines
+on stderr give every run's.
 """
 
 from __future__ import annotations
@@ -119,6 +120,7 @@ def measure_runs(workloads, layouts, updates: int, reps: int, log) -> list[dict]
                              "compile_cold_s": runs[layout]["cold"]["compile_s"],
                              "compile_warm_s": _median(warm, "compile_s"),
                              "wall_warm_s": _median(warm, "wall_s"),
+                             "warm_update_ms_each": [r["update_ms"] for r in warm],
                              "same_policy": all(_same(r["policy"], reference)
                                                 for r in [runs[layout]["cold"], *warm])})
     for row in rows:

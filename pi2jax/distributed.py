@@ -18,6 +18,10 @@ A process that ends (killed, its host gone) must not leave the others waiting:
   heartbeat timeout is set longer, so that the watchdog speaks first; start-up waits at most
   ``--timeout`` seconds for every process to connect.
 
+Each process writes what it compiles to JAX's persistent cache (:func:`own_cache_entries`), so a
+warm run compiles on none of them; ``--cores`` binds a process's XLA threads to its share of a
+machine's cores (``python -m pi2jax.launch`` gives each process its share).
+
 Nothing here runs at import; :func:`initialize` is the CLI's explicit call, made before JAX starts.
 """
 
