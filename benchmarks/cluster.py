@@ -16,10 +16,10 @@ first update left out), the start-up line's "compiled in" seconds, the wall time
 whether the policy (seed 0's) equals, bit for bit, the first layout's of 2 devices.
 
 Then the parts of a distributed update, measured alone in processes started here (the same task
-and state, warm cache, 2 processes x 1 device bound to a core each, against 1 process x 2
-devices): the iteration's compiled call (with the learners split, no collective inside), the
-gathering of the update's metrics to every process (``CompiledIteration.fetch``: the one
-collective of an update), ``pi2jax.distributed.agree`` (a broadcast of process 0's stop flag),
+and state; each layout compiles first and times its calls after 3 untimed ones; 2 processes x 1
+device bound to a core each, against 1 process x 2 devices): the iteration's compiled call (with
+the learners split, no collective inside), the gathering of the update's metrics to every process
+(``CompiledIteration.fetch``: one program, one gather per array), ``pi2jax.distributed.agree`` (a broadcast of process 0's stop flag),
 and a collective of one number per device (gloo's latency, the floor of any collective).
 
 Prints Markdown tables and writes ``benchmarks/results/cluster/<host>-<date and time>.json`` (with
@@ -157,7 +157,8 @@ def child_parts(seeds: int, processes: int, process_id: int, port: int, reps: in
     step = it.CompiledIteration(task, mesh, it.seed_keys(0, seeds), n_seeds=seeds)
     state, key = it.init_seeds(task, seeds), it.seed_keys(0, seeds)
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(mesh.axis_names[0]))
-    one = jax.make_array_from_callback((mesh.size,), sharding, lambda i: np.zeros(mesh.size, np.float32)[i])
+    zeros = np.zeros(mesh.size, np.float32)
+    one = jax.make_array_from_callback((mesh.size,), sharding, lambda index: zeros[index])
 
     def timed(fn):
         times = []

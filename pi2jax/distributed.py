@@ -18,8 +18,8 @@ A process that ends (killed, its host gone) must not leave the others waiting:
   heartbeat timeout is set longer, so that the watchdog speaks first; start-up waits at most
   ``--timeout`` seconds for every process to connect.
 
-Each process writes what it compiles to JAX's persistent cache (:func:`own_cache_entries`), so a
-warm run compiles on none of them; ``--cores`` binds a process's XLA threads to its share of a
+Each process writes its compiled iteration to JAX's persistent cache (:func:`own_cache_entries`),
+so a warm run compiles it on none of them; ``--cores`` binds a process's XLA threads to its share of a
 machine's cores (``python -m pi2jax.launch`` gives each process its share).
 
 Nothing here runs at import; :func:`initialize` is the CLI's explicit call, made before JAX starts.
@@ -104,6 +104,7 @@ def initialize(setup: Setup | None, prog: str) -> None:
     starts its backends. ValueError (one line) when the processes do not all connect in time."""
     if setup is None:
         return
+    allowed = check_cores(setup.cores)
     import jax
 
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
@@ -122,20 +123,15 @@ def initialize(setup: Setup | None, prog: str) -> None:
     import signal
 
     on_term = signal.getsignal(signal.SIGTERM)
-    allowed = os.sched_getaffinity(0)
     try:
         jax.distributed.initialize(**kwargs, initialization_timeout=setup.timeout,
                                    heartbeat_timeout_seconds=setup.timeout + _HEARTBEAT_MARGIN)
         if setup.cores:
-            # XLA's CPU client makes one thread per core this thread may use, and they inherit
-            # its affinity: bound to the cores given. The threads made later (gloo's, Python's)
-            # may run anywhere, so that a collective never waits for a busy core.
+            # XLA's CPU client makes one compute thread per core this thread may use, and its
+            # threads inherit this thread's affinity: bound to the cores given. Threads made
+            # later (Python's, gRPC's) may run anywhere again.
             os.sched_setaffinity(0, setup.cores)
             jax.devices()
-    except OSError as err:  # a core this process may not use
-        _State.setup = None
-        raise ValueError(f"--cores {','.join(map(str, setup.cores))}: {err.strerror}; this process "
-                         f"may use cores {_ranges(sorted(allowed))}") from None
     except Exception as err:  # a timeout, an address in use, no cluster found: one line
         _State.setup = None
         text = str(err).strip().splitlines()
@@ -144,12 +140,28 @@ def initialize(setup: Setup | None, prog: str) -> None:
                          f"of a run with {where} within {setup.timeout} s: "
                          f"{text[0] if text else type(err).__name__}") from None
     finally:
-        os.sched_setaffinity(0, allowed)
+        if allowed is not None:
+            os.sched_setaffinity(0, allowed)
     if on_term is not None and threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, on_term)  # JAX's preemption notifier took SIGTERM: the CLI's again
     _State.setup = setup._replace(num_processes=jax.process_count(), process_id=jax.process_index())
     _State.watchdog = _Watchdog(prog, _State.setup)
     _State.watchdog.start()
+
+
+def check_cores(cores: tuple[int, ...] | None) -> set[int] | None:
+    """The cores this process may use now, when ``cores`` is given and all of them are among
+    those; None without ``cores``. ValueError (one line) otherwise, before anything starts."""
+    if not cores:
+        return None
+    if not hasattr(os, "sched_getaffinity"):
+        raise ValueError("--cores needs a system that binds threads to cores (Linux)")
+    allowed = os.sched_getaffinity(0)
+    outside = sorted(set(cores) - allowed)
+    if outside:
+        raise ValueError(f"--cores {_ranges(list(cores))}: this process may not use core(s) "
+                         f"{_ranges(outside)}; it may use {_ranges(sorted(allowed))}")
+    return allowed
 
 
 def _ranges(cores: list[int]) -> str:

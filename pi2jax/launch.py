@@ -3,7 +3,8 @@ over P processes on this machine (docs/cluster.md).
 
 The processes talk over loopback (127.0.0.1) on a free port, each with ``JAX_NUM_CPU_DEVICES`` set to
 ``--devices-per-process`` and, unless ``--no-bind-cores``, its share of the cores
-(:func:`core_shares`, passed as ``--cores``); process 0's output is this command's, the others' is kept and shown only
+(:func:`core_shares`, passed as ``--cores``); process 0's output is this command's, the others'
+is kept and shown only
 when one of them fails. SIGINT and SIGTERM are passed on to every process (each is in a session of
 its own, so a terminal's Ctrl-C reaches them through here only). When one process ends with a
 non-zero status, the others are stopped (SIGTERM, then SIGKILL after a few seconds), one line says
@@ -25,7 +26,8 @@ import time
 from pi2jax import cli
 
 PROG = "python -m pi2jax.launch"
-OWN = ("--coordinator", "--num-processes", "--process-id", "--timeout", "--cores")  # set here, not in TRAIN-ARGUMENTS
+# set here for each process, not in TRAIN-ARGUMENTS
+OWN = ("--coordinator", "--num-processes", "--process-id", "--timeout", "--cores")
 GRACE_S = 5.0  # between SIGTERM and SIGKILL for the processes left when one has failed
 
 
@@ -124,7 +126,8 @@ def main(argv=None) -> int:
 
     previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        shares = core_shares(sorted(os.sched_getaffinity(0)), args.processes) if args.bind_cores else None
+        bind = args.bind_cores and hasattr(os, "sched_getaffinity")  # Linux; elsewhere unbound
+        shares = core_shares(sorted(os.sched_getaffinity(0)), args.processes) if bind else None
         for i in range(args.processes):
             cmd = [sys.executable, "-m", "pi2jax.train", *train, "--coordinator", f"127.0.0.1:{port}",
                    "--num-processes", str(args.processes), "--process-id", str(i), *extra]

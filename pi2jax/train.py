@@ -452,7 +452,7 @@ def _train(run: _Run, state, key, t_start: float) -> int:
     batched = n_seeds > 1
     seeds = rec.seeds
     start = rec.start
-    with distributed.own_cache_entries():  # several processes: a warm run compiles on none of them
+    with distributed.own_cache_entries():  # several processes: warm, none compiles the iteration
         step = it.CompiledIteration(task, mesh, key, n_seeds=n_seeds if batched else None,
                                     export_dir=run.export_dir)
     signals.defer()  # from here on a signal stops the run after the current update

@@ -69,7 +69,7 @@ def test_two_processes_give_the_files_of_two_devices(tmp_path, extra):
     assert not list((tmp_path / "two").glob("**/.*.tmp"))
     # each process's compiled iteration in the cache (JAX alone writes process 0's only): a warm
     # run compiles on neither
-    assert len(list(cache.glob("jit_call-*"))) == 2, sorted(p.name for p in cache.iterdir())
+    assert len(list(cache.glob("jit_call-*-cache"))) == 2, sorted(p.name for p in cache.iterdir())
     if extra:
         for d in ("seed_0", "seed_1"):
             _same_files(tmp_path / "one" / d, tmp_path / "two" / d)
@@ -218,5 +218,6 @@ def test_a_core_this_process_may_not_use_is_one_line(tmp_path):
                timeout=120)
     assert run.returncode == 2, run.stderr[-2000:]
     lines = run.stderr.strip().splitlines()
-    assert len(lines) == 1 and f"--cores {bad}: " in lines[0] and "may use cores" in lines[0], run.stderr
+    assert len(lines) == 1 and f"--cores {bad}: this process may not use core(s) {bad}" in lines[0], \
+        run.stderr
     assert not (tmp_path / "x").exists()

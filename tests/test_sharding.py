@@ -66,8 +66,9 @@ def test_one_device_means_no_mesh():
 
 def test_split_learners_stay_on_their_devices_and_equal_one_device(dwell_task):
     """S = 2 learners over 2 devices: each call's state and metrics stay split over the devices
-    (an update moves no learner's data: its compiled program holds no collective), the returned state is the next call's input without a
-    recompilation, and after 3 updates ``fetch`` gives what the same learners give on one device."""
+    (an update moves no learner's data: its compiled program holds no collective), the returned
+    state is the next call's input without a recompilation, and after 3 updates ``fetch`` gives
+    what the same learners give on one device."""
     task, n = dwell_task, 2
     mesh = rollout_mesh(n)
     split = it.CompiledIteration(task, mesh, n_seeds=n)
@@ -85,7 +86,7 @@ def test_split_learners_stay_on_their_devices_and_equal_one_device(dwell_task):
     assert specs == {jax.sharding.PartitionSpec(mesh.axis_names[0])}  # state and metrics alike
     assert split._jit._cache_size() == 1
     compiled = split._jit.lower(split._leaves, *split._place((state, sub))).compile().as_text()
-    assert not re.search(r"all-gather|all-reduce|collective-permute|all-to-all", compiled)
+    assert not re.search(r"all-gather|all-reduce|collective-permute|all-to-all|reduce-scatter|collective-broadcast", compiled)
     (s1, m1), (s0, m0) = results
     assert isinstance(m1.cost, np.ndarray) and m1.cost.shape == (n,)
     for g in ("traj", "gain"):

@@ -293,7 +293,8 @@ class CompiledIteration:
         # and the committed states returned later hit the same compiled function.
         P = jax.sharding.PartitionSpec
         replicated = None if mesh is None else jax.sharding.NamedSharding(mesh, P())
-        split = n_seeds is not None and mesh is not None and n_seeds % mesh.size == 0
+        split = (n_seeds is not None and mesh is not None and task.spec.engine.shards
+                 and n_seeds % mesh.size == 0)
         learners = jax.sharding.NamedSharding(mesh, P(mesh.axis_names[0])) if split else replicated
         self._place_task = functools.partial(_place, sharding=replicated)
         self._place = functools.partial(_place, sharding=learners)
