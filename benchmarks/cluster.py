@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import datetime
 import json
 import os
 import itertools
@@ -43,6 +42,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from pi2jax.launch import _free_port as free_port
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = Path(__file__).resolve().parent / "results" / "cluster"
@@ -79,14 +80,13 @@ def run_layout(layout: str, flags: list[str], updates: int, cache: Path, out: Pa
         raise SystemExit(f"{layout}, {' '.join(flags) or 'one learner'}: exit {done.returncode}: "
                          f"{done.stderr.strip().splitlines()[-1:]}")
     compiled = re.search(r"compiled in ([0-9.]+) s", done.stderr)
-    history = out / ("seed_0" if "--seeds" in flags else "") / "history.csv"
-    with open(history) as f:
+    learner = out / "seed_0" if "--seeds" in flags else out  # seed 0's files, or the one learner's
+    with open(learner / "history.csv") as f:
         walls = [float(r["wall_s"]) for r in csv.DictReader(f)]
     steps = sorted(b - a for a, b in itertools.pairwise(walls[1:]))
-    policy = out / ("seed_0" if "--seeds" in flags else "") / "policy.npz"
     return {"layout": layout, "update_ms": 1e3 * steps[len(steps) // 2],
             "compile_s": float(compiled.group(1)) if compiled else float("nan"), "wall_s": wall,
-            "policy": dict(np.load(policy))}
+            "policy": dict(np.load(learner / "policy.npz"))}
 
 
 def _median(runs: list[dict], key: str) -> float:
@@ -123,9 +123,9 @@ def measure_runs(workloads, layouts, updates: int, reps: int, log) -> list[dict]
                              "warm_update_ms_each": [r["update_ms"] for r in warm],
                              "same_policy": all(_same(r["policy"], reference)
                                                 for r in [runs[layout]["cold"], *warm])})
+    refs = {r["workload"]: r for r in rows if r["layout"] == REFERENCE}
     for row in rows:
-        ref = next(r for r in rows if r["workload"] == row["workload"] and r["layout"] == REFERENCE) \
-            if REFERENCE in layouts else None
+        ref = refs.get(row["workload"])
         row["over_reference"] = row["update_ms"] / ref["update_ms"] if ref else float("nan")
         row["warm_start_over_reference_s"] = (row["compile_warm_s"] - ref["compile_warm_s"]) \
             if ref else float("nan")
@@ -192,7 +192,7 @@ def measure_parts(seeds_list, reps: int, cache: Path) -> list[dict]:
     rows = []
     for seeds in seeds_list:
         for processes, devices in ((1, 2), (2, 1)):
-            port = _free_port()
+            port = free_port()
             cmds = [[sys.executable, "-m", "benchmarks.cluster", "--child-parts", str(seeds),
                      str(processes), str(i), str(port), str(reps)] for i in range(processes)]
             procs = [subprocess.Popen(c, cwd=ROOT, env=_env(devices, cache), text=True,
@@ -206,31 +206,43 @@ def measure_parts(seeds_list, reps: int, cache: Path) -> list[dict]:
     return rows
 
 
-def _free_port() -> int:
-    from pi2jax.launch import _free_port as free
+def _markdown(columns, rows: list[dict]) -> str:
+    """A Markdown table: ``columns`` (header, alignment "---" or "---:", cell function of a row)."""
+    lines = ["| " + " | ".join(h for h, _, _ in columns) + " |",
+             "| " + " | ".join(a for _, a, _ in columns) + " |"]
+    lines += ["| " + " | ".join(cell(r) for _, _, cell in columns) + " |" for r in rows]
+    return "\n".join(lines)
 
-    return free()
+
+RUN_COLUMNS = (
+    ("workload", "---", lambda r: r["workload"]),
+    ("processes x devices", "---", lambda r: r["layout"]),
+    ("ms per update", "---:", lambda r: f"{r['update_ms']:.1f}"),
+    ("over 1 x 2", "---:", lambda r: f"{r['over_reference']:.2f}"),
+    ("compiled in, cold [s]", "---:", lambda r: f"{r['compile_cold_s']:.1f}"),
+    ("compiled in, warm [s]", "---:", lambda r: f"{r['compile_warm_s']:.1f}"),
+    ("warm over 1 x 2 [s]", "---:", lambda r: f"{r['warm_start_over_reference_s']:+.1f}"),
+    ("wall, warm [s]", "---:", lambda r: f"{r['wall_warm_s']:.1f}"),
+    ("policy as 1 x 2", "---", lambda r: "yes" if r["same_policy"] else "no"),
+)
+PART_COLUMNS = (
+    ("seeds", "---:", lambda r: f"{r['seeds']}"),
+    ("processes x devices", "---", lambda r: r["layout"]),
+    ("iteration [ms]", "---:", lambda r: f"{r['iteration_ms']:.1f}"),
+    ("fetch of the metrics [ms]", "---:", lambda r: f"{r['fetch_ms']:.2f}"),
+    ("agree [ms]", "---:", lambda r: f"{r['agree_ms']:.2f}"),
+    ("one number per device [ms]", "---:", lambda r: f"{r['tiny_collective_ms']:.2f}"),
+    ("metrics [kB]", "---:", lambda r: f"{r['metrics_bytes'] / 1e3:.1f}"),
+    ("state and metrics [kB]", "---:", lambda r: f"{r['outputs_bytes'] / 1e3:.0f}"),
+)
 
 
 def runs_table(rows: list[dict]) -> str:
-    head = ("| workload | processes x devices | ms per update | over 1 x 2 | compiled in, cold [s] "
-            "| compiled in, warm [s] | warm over 1 x 2 [s] | wall, warm [s] | policy as 1 x 2 |\n"
-            "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
-    lines = [f"| {r['workload']} | {r['layout']} | {r['update_ms']:.1f} | {r['over_reference']:.2f} | "
-             f"{r['compile_cold_s']:.1f} | {r['compile_warm_s']:.1f} | "
-             f"{r['warm_start_over_reference_s']:+.1f} | {r['wall_warm_s']:.1f} | "
-             f"{'yes' if r['same_policy'] else 'no'} |" for r in rows]
-    return "\n".join([head, *lines])
+    return _markdown(RUN_COLUMNS, rows)
 
 
 def parts_table(rows: list[dict]) -> str:
-    head = ("| seeds | processes x devices | iteration [ms] | fetch of the metrics [ms] | "
-            "agree [ms] | one number per device [ms] | metrics [kB] | state and metrics [kB] |\n"
-            "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
-    lines = [f"| {r['seeds']} | {r['layout']} | {r['iteration_ms']:.1f} | {r['fetch_ms']:.2f} | "
-             f"{r['agree_ms']:.2f} | {r['tiny_collective_ms']:.2f} | {r['metrics_bytes'] / 1e3:.1f} | "
-             f"{r['outputs_bytes'] / 1e3:.0f} |" for r in rows]
-    return "\n".join([head, *lines])
+    return _markdown(PART_COLUMNS, rows)
 
 
 def main(argv=None) -> int:
@@ -258,7 +270,7 @@ def main(argv=None) -> int:
     from benchmarks import throughput
 
     meta = {"task": TASK, "updates": args.updates, "reps": args.reps, **throughput.machine()}
-    stem = f"{meta.get('host', 'host')}-{datetime.datetime.now().strftime('%Y-%m-%dT%H%M%S')}"
+    stem = throughput.result_stem(meta)
 
     def log(text):
         print(text, file=sys.stderr, flush=True)
@@ -272,11 +284,7 @@ def main(argv=None) -> int:
         text += "\n\n" + parts_table(parts)
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
-    Path(args.out / f"{stem}.json").write_text(json.dumps({**meta, "runs": rows, "parts": parts},
-                                                          indent=1) + "\n")
-    Path(args.out / f"{stem}.md").write_text(
-        "\n".join(f"- {k}: {v}" for k, v in meta.items()) + "\n\n" + text + "\n")
-    log(f"wrote {args.out / stem}.json and .md")
+    throughput.write_results(args.out / stem, meta, {"runs": rows, "parts": parts}, text)
     return 0
 
 

@@ -122,6 +122,19 @@ def machine() -> dict:
     }
 
 
+def result_stem(meta: dict) -> str:
+    """A result file's name without its suffix: ``<host>-<date and time>``, one per run."""
+    return f"{meta.get('host', 'host')}-{datetime.datetime.now().strftime('%Y-%m-%dT%H%M%S')}"
+
+
+def write_results(stem: Path, meta: dict, result: dict, text: str) -> None:
+    """``stem``.json (``meta`` and ``result``) and ``stem``.md (``meta`` as a list, then ``text``)."""
+    Path(f"{stem}.json").write_text(json.dumps({**meta, **result}, indent=1) + "\n")
+    Path(f"{stem}.md").write_text(
+        "\n".join(f"- {k}: {v}" for k, v in meta.items()) + "\n\n" + text + "\n")
+    print(f"wrote {stem}.json and .md", file=sys.stderr)
+
+
 def _peak_rss_reset() -> bool:
     try:
         Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current RSS (Linux)

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import datetime
 import json
 import os
 import subprocess
@@ -348,13 +347,13 @@ def main(argv=None) -> int:
     from benchmarks import throughput
 
     meta = {"updates": args.updates, "reps": args.reps, **throughput.machine()}
-    stem = f"{meta.get('host', 'host')}-{datetime.datetime.now().strftime('%Y-%m-%dT%H%M%S')}"
+    stem = throughput.result_stem(meta)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.optimization_levels:
         rows = optimization_levels(args.tasks)
         text = levels_table(rows)
         print(text)
-        _write(args.out / f"levels-{stem}", meta, {"rows": rows}, text)
+        throughput.write_results(args.out / f"levels-{stem}", meta, {"rows": rows}, text)
         return 0
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -371,15 +370,8 @@ def main(argv=None) -> int:
             for key in ("jit", "inline")}
     text = table(rows) + ("" if lib is None else "\n\n" + library_table(lib))
     print(text)
-    _write(args.out / stem, meta, {"rows": rows, "library": lib}, text)
+    throughput.write_results(args.out / stem, meta, {"rows": rows, "library": lib}, text)
     return 0
-
-
-def _write(stem: Path, meta: dict, result: dict, text: str) -> None:
-    Path(f"{stem}.json").write_text(json.dumps({**meta, **result}, indent=1) + "\n")
-    Path(f"{stem}.md").write_text(
-        "\n".join(f"- {k}: {v}" for k, v in meta.items()) + "\n\n" + text + "\n")
-    print(f"wrote {stem}.json and .md", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -296,13 +296,12 @@ class CompiledIteration:
         split = (n_seeds is not None and mesh is not None and task.spec.engine.shards
                  and n_seeds % mesh.size == 0)
         learners = jax.sharding.NamedSharding(mesh, P(mesh.axis_names[0])) if split else replicated
-        self._place_task = functools.partial(_place, sharding=replicated)
         self._place = functools.partial(_place, sharding=learners)
         self._gather = _jit(lambda tree: tree, out_shardings=replicated) \
             if split and not learners.is_fully_addressable else None
         shardings = {} if mesh is None else dict(in_shardings=(replicated, learners, learners),
                                                  out_shardings=learners)
-        self.task, self._leaves = task, self._place_task(leaves)
+        self.task, self._leaves = task, _place(leaves, replicated)
         t0 = time.perf_counter()
         args = (self._leaves, *self._place(example))
         self._jit, self.from_export = _jit(run, **shardings), False
