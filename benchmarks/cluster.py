@@ -18,9 +18,11 @@ whether the policy (seed 0's) equals, bit for bit, the first layout's of 2 devic
 Then the parts of a distributed update, measured alone in processes started here (the same task
 and state; each layout compiles first and times its calls after 3 untimed ones; 2 processes x 1
 device bound to a core each, against 1 process x 2 devices): the iteration's compiled call (with
-the learners split, no collective inside), the gathering of the update's metrics to every process
-(``CompiledIteration.fetch``: one program, one gather per array), ``pi2jax.distributed.agree`` (a broadcast of process 0's stop flag),
-and a collective of one number per device (gloo's latency, the floor of any collective).
+the learners split, no collective inside); an update whose costs and stop flag go to every
+process through collectives (``CompiledIteration.fetch``, ``pi2jax.distributed.agree``) before the
+next call starts; the training loop's update, the next call started before the costs go through
+the runtime's key-value store (``pi2jax.distributed.host_exchange``); that exchange alone, its
+arrays ready; and a collective of one number per device (gloo's latency).
 
 Prints Markdown tables and writes ``benchmarks/results/cluster/<host>-<date and time>.json`` (with
 each warm run's time per update) and ``.md`` with the machine and the versions; the progress lines
@@ -176,8 +178,24 @@ def child_parts(seeds: int, processes: int, process_id: int, port: int, reps: in
 
     parts = {"iteration_ms": timed(update)}
     small = held["metrics"]._replace(evaluation=None)
-    parts["fetch_ms"] = timed(lambda: step.fetch(small))
-    parts["agree_ms"] = timed(lambda: distributed.agree(False))
+
+    def collective_update():  # the next call once the costs and the flag reached every process
+        held["state"], metrics = step(held["state"], key)
+        step.fetch(metrics._replace(evaluation=None))
+        distributed.agree(False)
+
+    parts["collective_update_ms"] = timed(collective_update)
+    exchange = distributed.host_exchange()
+
+    def overlapped_update():  # the training loop's: the next call started before the exchange
+        state_, metrics = held["ahead"]
+        held["ahead"] = step(state_, key)
+        exchange(metrics._replace(evaluation=None), False)
+
+    held["ahead"] = step(held["state"], key)
+    parts["overlapped_update_ms"] = timed(overlapped_update)
+    jax.block_until_ready(held["ahead"])
+    parts["exchange_ms"] = timed(lambda: exchange(small, False))
     tiny = jax.jit(lambda x: jnp.sum(x), out_shardings=jax.sharding.NamedSharding(
         mesh, jax.sharding.PartitionSpec()))
     parts["tiny_collective_ms"] = timed(lambda: np.asarray(tiny(one).addressable_data(0)))
@@ -229,8 +247,9 @@ PART_COLUMNS = (
     ("seeds", "---:", lambda r: f"{r['seeds']}"),
     ("processes x devices", "---", lambda r: r["layout"]),
     ("iteration [ms]", "---:", lambda r: f"{r['iteration_ms']:.1f}"),
-    ("fetch of the metrics [ms]", "---:", lambda r: f"{r['fetch_ms']:.2f}"),
-    ("agree [ms]", "---:", lambda r: f"{r['agree_ms']:.2f}"),
+    ("update, collective exchange [ms]", "---:", lambda r: f"{r['collective_update_ms']:.1f}"),
+    ("update, overlapped store exchange [ms]", "---:", lambda r: f"{r['overlapped_update_ms']:.1f}"),
+    ("store exchange alone [ms]", "---:", lambda r: f"{r['exchange_ms']:.2f}"),
     ("one number per device [ms]", "---:", lambda r: f"{r['tiny_collective_ms']:.2f}"),
     ("metrics [kB]", "---:", lambda r: f"{r['metrics_bytes'] / 1e3:.1f}"),
     ("state and metrics [kB]", "---:", lambda r: f"{r['outputs_bytes'] / 1e3:.0f}"),

@@ -297,6 +297,19 @@ def agree(flag: bool) -> bool:
     return bool(np.asarray(multihost_utils.broadcast_one_to_all(np.asarray(flag, dtype=np.int32))))
 
 
+def host_exchange():
+    """The training loop's per-update exchange (:class:`pi2jax.host_exchange.HostExchange`) for this
+    process: through the runtime's key-value store with several processes, a plain copy in one."""
+    from pi2jax.host_exchange import HostExchange
+
+    if _State.setup is None:
+        return HostExchange()
+    from jax._src import distributed as jd
+
+    s = _State.setup
+    return HostExchange(s.process_id, s.num_processes, jd.global_state.client)
+
+
 def barrier(name: str) -> None:
     """Wait until every process has come here (nothing in one process). Through the runtime's
     key-value store, not a collective: gloo gives a peer 30 s to join a collective's first call, too
@@ -400,10 +413,14 @@ def quiet():
 def lost_peer(err: BaseException, prog: str) -> int | None:
     """For an error of a collective whose peer went away: print one line, return 1. None for any
     other error, or in one process."""
+    from pi2jax.host_exchange import LostCoordinator
+
     if _State.setup is None:
         return None
     text = str(err)
-    if "Gloo" not in text and "gloo" not in text:
+    if isinstance(err, LostCoordinator):
+        text = f"the run's key-value store failed: {text}"
+    elif "Gloo" not in text and "gloo" not in text:
         return None
     reason = next((line.strip() for line in text.splitlines() if line.strip()), "")
     reason = reason.split("] ", 1)[-1] if "] " in reason else reason  # gloo's source location

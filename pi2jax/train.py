@@ -272,16 +272,6 @@ def _initial_state(task, config: RunConfig, out, resuming: bool):
     return state, jnp.asarray(ck["key"]), ck
 
 
-def _split(key, batched):
-    """(key, subkey) of one learner, or of S learners (keys (S, 2))."""
-    import jax
-
-    if batched:
-        pairs = jax.vmap(jax.random.split)(key)
-        return pairs[:, 0], pairs[:, 1]
-    return tuple(jax.random.split(key))
-
-
 def _figures(rec, task, snapshots):
     """The run's figures (matplotlib is imported here only: --no-plots never loads it)."""
     if not distributed.is_main():
@@ -471,20 +461,32 @@ def _train(run: _Run, state, key, t_start: float) -> int:
           f"{updates} updates{learners}, {config.engine} ({devices}){resumed}; compiled in {compile_s:.1f} s"
           f"{' (lowered iteration from the cache)' if step.from_export else ''}", file=sys.stderr)
 
-    def save_checkpoint(next_call):
-        rec.save_checkpoint(config=config.to_json(), state=step.fetch(state), key=key,
-                            next_call=next_call, runtime=runtime)
+    def save_checkpoint(next_call, state, key):
+        state, key = step.fetch((state, key))  # every process: a collective with several
+        rec.save_checkpoint(config=config.to_json(), state=state, key=key, next_call=next_call,
+                            runtime=runtime)
+
+    def start_call(state, key):
+        """Call u started (the CPU computes it while Python goes on): (key after it, its outputs)."""
+        key, sub = step.split(key)
+        return key, step(state, sub)
 
     # Call u reports the noiseless roll-out of the policy it starts from (theta after u updates) and
     # makes update u + 1; the last call's update is discarded. A checkpoint before call u holds theta_u.
+    # Call u + 1 starts before call u's costs are read, so that the CPU never waits for the history,
+    # the progress line or (over several processes) the other processes' Python: a stop discards it.
+    exchange = distributed.host_exchange()
     t0 = time.perf_counter()
+    ahead = start_call(state, key)
     for u in range(start, updates + 1):
         if (u % args.checkpoint_every == 0 or u == updates) and not (args.resume is not None and u == start):
-            save_checkpoint(u)
-        key, sub = _split(key, batched)
-        new_state, metrics = step(state, sub)
-        stopping = distributed.agree(bool(signals.received))  # read once (process 0's, with several): a signal arriving below must not find a stale evaluation
-        m = step.fetch(metrics._replace(evaluation=None))  # every process: a collective with several
+            save_checkpoint(u, state, key)
+        key_after, (new_state, metrics) = ahead
+        if u < updates:
+            ahead = start_call(new_state, key_after)
+        # every process: call u's costs and process 0's stop flag (read once: a signal arriving
+        # below must not find a stale evaluation), through the runtime's store with several
+        m, stopping = exchange(metrics._replace(evaluation=None), bool(signals.received))
         skipped = rec.record(u, m, time.perf_counter() - t0)
         if rec.wants_evaluation(u) or stopping:
             rec.evaluated(u, step.fetch(metrics.evaluation))
@@ -493,12 +495,12 @@ def _train(run: _Run, state, key, t_start: float) -> int:
         else:
             _progress(u, updates, m.cost, m.components)
         if u < updates:
-            state = new_state
+            state, key = new_state, key_after
             for s in skipped:
                 who = f" (seed {seeds[s]})" if batched else ""
                 print(f"\nupdate {u + 1}{who}: every roll-out failed (NaN or inf cost); parameters left unchanged", file=sys.stderr)
             if stopping:
-                save_checkpoint(u + 1)
+                save_checkpoint(u + 1, state, key)
                 if not args.no_plots:
                     _figures(rec, task, rec.snapshots_so_far())
                 print(f"\n{signals.name}: stopped after update {u + 1} of {updates}; wrote the checkpoint, history and figures "

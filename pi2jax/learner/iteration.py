@@ -301,6 +301,9 @@ class CompiledIteration:
             if split and not learners.is_fully_addressable else None
         shardings = {} if mesh is None else dict(in_shardings=(replicated, learners, learners),
                                                  out_shardings=learners)
+        self._split = _jit(_split_key if n_seeds is None else jax.vmap(_split_key, out_axes=(0, 0)),
+                           **({} if mesh is None else dict(in_shardings=learners,
+                                                           out_shardings=(learners, learners))))
         self.task, self._leaves = task, _place(leaves, replicated)
         t0 = time.perf_counter()
         args = (self._leaves, *self._place(example))
@@ -321,6 +324,11 @@ class CompiledIteration:
     def __call__(self, state: LearnerState, key: jax.Array) -> tuple[LearnerState, Metrics]:
         return self._jit(self._leaves, self._place(state), self._place(key))  # jit's C++ dispatch: faster than the AOT object
 
+    def split(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """``(key, subkey)`` of :func:`jax.random.split`, for one learner's key (2,) or each of S
+        learners' (S, 2), in one compiled call, on the devices the next call reads them from."""
+        return self._split(self._place(key))
+
     def fetch(self, tree):
         """NumPy copies of ``tree``, arrays a call returned (state, metrics or parts of them). With
         the learners split over several processes, every process must call it at the same point
@@ -332,6 +340,11 @@ class CompiledIteration:
         gathered = iter(self._gather([a for a, s in zip(leaves, split) if s]))
         return treedef.unflatten([np.asarray(next(gathered).addressable_data(0)) if s else np.asarray(a)
                                   for a, s in zip(leaves, split)])
+
+
+def _split_key(key):
+    pair = jax.random.split(key)
+    return pair[0], pair[1]
 
 
 def _place(tree, sharding):
