@@ -461,8 +461,10 @@ def _train(run: _Run, state, key, t_start: float) -> int:
           f"{updates} updates{learners}, {config.engine} ({devices}){resumed}; compiled in {compile_s:.1f} s"
           f"{' (lowered iteration from the cache)' if step.from_export else ''}", file=sys.stderr)
 
-    def save_checkpoint(next_call, state, key):
-        state, key = step.fetch((state, key))  # every process: a collective with several
+    def save_checkpoint(next_call, fetched):
+        """``fetched``: :meth:`CompiledIteration.fetch_later` of the state and key before call
+        ``next_call`` (every process: a collective with several)."""
+        state, key = fetched()
         rec.save_checkpoint(config=config.to_json(), state=state, key=key, next_call=next_call,
                             runtime=runtime)
 
@@ -479,11 +481,13 @@ def _train(run: _Run, state, key, t_start: float) -> int:
     t0 = time.perf_counter()
     ahead = start_call(state, key)
     for u in range(start, updates + 1):
-        if (u % args.checkpoint_every == 0 or u == updates) and not (args.resume is not None and u == start):
-            save_checkpoint(u, state, key)
+        due = (u % args.checkpoint_every == 0 or u == updates) and not (args.resume is not None and u == start)
+        fetched = step.fetch_later((state, key)) if due else None  # call u's inputs, theta_u
         key_after, (new_state, metrics) = ahead
         if u < updates:
             ahead = start_call(new_state, key_after)
+        if fetched is not None:  # written while call u + 1 computes
+            save_checkpoint(u, fetched)
         # every process: call u's costs and process 0's stop flag (read once: a signal arriving
         # below must not find a stale evaluation), through the runtime's store with several
         m, stopping = exchange(metrics._replace(evaluation=None), bool(signals.received))
@@ -500,7 +504,7 @@ def _train(run: _Run, state, key, t_start: float) -> int:
                 who = f" (seed {seeds[s]})" if batched else ""
                 print(f"\nupdate {u + 1}{who}: every roll-out failed (NaN or inf cost); parameters left unchanged", file=sys.stderr)
             if stopping:
-                save_checkpoint(u + 1, state, key)
+                save_checkpoint(u + 1, step.fetch_later((state, key)))
                 if not args.no_plots:
                     _figures(rec, task, rec.snapshots_so_far())
                 print(f"\n{signals.name}: stopped after update {u + 1} of {updates}; wrote the checkpoint, history and figures "

@@ -12,7 +12,7 @@ PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "pi2jax"
 # Lowest first. A module may import its own layer and the layers before it.
 LAYERS = ("base", "maths", "physics", "engines", "methods", "learner", "tasks", "files", "figures",
           "commands")
-COMMANDS = ("cli", "distributed", "launch", "replay", "robustness", "train")  # pi2jax/<name>.py
+COMMANDS = ("cli", "distributed", "host_exchange", "launch", "replay", "robustness", "train")  # pi2jax/<name>.py
 
 
 def layer_of(module: str) -> str:

@@ -333,13 +333,24 @@ class CompiledIteration:
         """NumPy copies of ``tree``, arrays a call returned (state, metrics or parts of them). With
         the learners split over several processes, every process must call it at the same point
         (a collective: each receives every learner's values)."""
+        return self.fetch_later(tree)()
+
+    def fetch_later(self, tree):
+        """:meth:`fetch` in two halves: the gathering starts now (with several processes, every
+        process at the same point), and the returned function waits for it and gives the NumPy
+        copies, so that a next call may be started in between."""
         if self._gather is None:
-            return jax.device_get(tree)
+            return lambda: jax.device_get(tree)
         leaves, treedef = jax.tree.flatten(tree)
         split = [isinstance(a, jax.Array) and not a.is_fully_addressable for a in leaves]
-        gathered = iter(self._gather([a for a, s in zip(leaves, split) if s]))
-        return treedef.unflatten([np.asarray(next(gathered).addressable_data(0)) if s else np.asarray(a)
-                                  for a, s in zip(leaves, split)])
+        gathered = self._gather([a for a, s in zip(leaves, split) if s])
+
+        def wait():
+            parts = iter(gathered)
+            return treedef.unflatten([np.asarray(next(parts).addressable_data(0)) if s
+                                      else np.asarray(a) for a, s in zip(leaves, split)])
+
+        return wait
 
 
 def _split_key(key):
