@@ -12,7 +12,9 @@ bound to its share of the cores; "2 x 1, unbound" without, ``--no-bind-cores``).
 Every (workload, layout) runs once with its program not yet in the cache directory (cold), then
 ``--reps`` times warm, the layouts taking turns, so that a change in the machine's speed meets
 them all alike. Per run: the time per update (the median step of the history's ``wall_s``,
-first update left out), the start-up line's "compiled in" seconds, the wall time from outside, and
+first update left out), the start-up line's "compiled in" seconds, the wall time from outside, the
+part of it outside the run's own clock (the wall time less the last line's "total": starting the
+processes, importing, connecting them, building the task, and the end's shutdown), and
 whether the policy (seed 0's) equals, bit for bit, the first layout's of 2 devices.
 
 Then the parts of a distributed update, measured alone in processes started here (the same task
@@ -82,12 +84,14 @@ def run_layout(layout: str, flags: list[str], updates: int, cache: Path, out: Pa
         raise SystemExit(f"{layout}, {' '.join(flags) or 'one learner'}: exit {done.returncode}: "
                          f"{done.stderr.strip().splitlines()[-1:]}")
     compiled = re.search(r"compiled in ([0-9.]+) s", done.stderr)
+    total = re.search(r"total ([0-9.]+) s\)", done.stderr)  # the run's own clock: built task to end
     learner = out / "seed_0" if "--seeds" in flags else out  # seed 0's files, or the one learner's
     with open(learner / "history.csv") as f:
         walls = [float(r["wall_s"]) for r in csv.DictReader(f)]
     steps = sorted(b - a for a, b in itertools.pairwise(walls[1:]))
     return {"layout": layout, "update_ms": 1e3 * steps[len(steps) // 2],
             "compile_s": float(compiled.group(1)) if compiled else float("nan"), "wall_s": wall,
+            "outside_s": wall - float(total.group(1)) if total else float("nan"),
             "policy": dict(np.load(learner / "policy.npz"))}
 
 
@@ -122,6 +126,7 @@ def measure_runs(workloads, layouts, updates: int, reps: int, log) -> list[dict]
                              "compile_cold_s": runs[layout]["cold"]["compile_s"],
                              "compile_warm_s": _median(warm, "compile_s"),
                              "wall_warm_s": _median(warm, "wall_s"),
+                             "outside_warm_s": _median(warm, "outside_s"),
                              "warm_update_ms_each": [r["update_ms"] for r in warm],
                              "same_policy": all(_same(r["policy"], reference)
                                                 for r in [runs[layout]["cold"], *warm])})
@@ -241,6 +246,7 @@ RUN_COLUMNS = (
     ("compiled in, warm [s]", "---:", lambda r: f"{r['compile_warm_s']:.1f}"),
     ("warm over 1 x 2 [s]", "---:", lambda r: f"{r['warm_start_over_reference_s']:+.1f}"),
     ("wall, warm [s]", "---:", lambda r: f"{r['wall_warm_s']:.1f}"),
+    ("outside the run's clock, warm [s]", "---:", lambda r: f"{r['outside_warm_s']:.1f}"),
     ("policy as 1 x 2", "---", lambda r: "yes" if r["same_policy"] else "no"),
 )
 PART_COLUMNS = (
