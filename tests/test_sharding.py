@@ -92,3 +92,24 @@ def test_split_learners_stay_on_their_devices_and_equal_one_device(dwell_task):
     for g in ("traj", "gain"):
         np.testing.assert_allclose(s1.theta[g], s0.theta[g], rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(m1.rollout_costs, m0.rollout_costs, rtol=1e-5)
+
+
+def test_split_keys_equal_jax_random_split_and_stay_with_their_learners(dwell_task):
+    """``CompiledIteration.split``: the bits of :func:`jax.random.split` (one learner, and S = 2
+    learners, each its own key) in one compiled call; with the learners split over 2 devices, both
+    halves on the learners' devices, so that the next call moves no key. ``fetch_later`` waits for
+    what ``fetch`` gives."""
+    task, n = dwell_task, 2
+    keys = it.seed_keys(4, n)
+    mesh = rollout_mesh(n)
+    split = it.CompiledIteration(task, mesh, n_seeds=n)
+    new, sub = split.split(keys)
+    pairs = jax.vmap(jax.random.split)(keys)
+    assert np.array_equal(new, pairs[:, 0]) and np.array_equal(sub, pairs[:, 1])
+    assert new.sharding.spec == sub.sharding.spec == jax.sharding.PartitionSpec(mesh.axis_names[0])
+    one = it.CompiledIteration(task)
+    key = jax.random.PRNGKey(7)
+    assert all(np.array_equal(a, b) for a, b in zip(one.split(key), jax.random.split(key)))
+    _, metrics = split(it.init_seeds(task, n), sub)
+    later = split.fetch_later(metrics.cost)
+    assert np.array_equal(later(), split.fetch(metrics.cost))
