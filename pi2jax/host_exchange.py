@@ -21,6 +21,9 @@ import numpy as np
 
 _PREFIX = "pi2jax/update/"
 _WAIT_MS = 1000  # one blocking read of the store; a timed-out read is retried
+# what the store's client says when its server (process 0) cannot be reached
+_GONE = ("UNAVAILABLE", "CANCELLED", "ABORTED", "Connection reset", "Socket closed")
+_made = [0]  # exchanges made in this process: every process makes them in the same order
 
 
 class LostCoordinator(RuntimeError):
@@ -33,13 +36,17 @@ class HostExchange:
     result the whole of each on every process. In one process, ``(jax.device_get(tree), flag)``.
 
     process_id, num_processes: this run's (None: one process); client: the distributed runtime's
-    (``jax._src.distributed.global_state.client``). Keys of an exchange are deleted at the next one.
+    (``jax._src.distributed.global_state.client``). Each exchange object has keys of its own (the
+    processes make them in the same order); a call's keys are deleted at the next call, the last
+    call's stay until the runtime ends.
     """
 
     def __init__(self, process_id: int | None = None, num_processes: int | None = None, client=None):
         self.process_id, self.num_processes, self.client = process_id, num_processes, client
         self.calls = 0
         self._layouts: dict = {}
+        self._prefix = f"{_PREFIX}{_made[0]}/"
+        _made[0] += client is not None
 
     def __call__(self, tree, flag: bool):
         import jax
@@ -49,7 +56,7 @@ class HostExchange:
         leaves, treedef = jax.tree.flatten(tree)
         layouts = self._layout(leaves)
         n, self.calls = self.calls, self.calls + 1
-        here = f"{_PREFIX}{n}/"
+        here = f"{self._prefix}{n}/"
         if self.process_id != 0:
             self._put(f"{here}part/{self.process_id}", _local_parts(leaves, layouts, self.process_id))
             whole = self._get(f"{here}all")
@@ -60,7 +67,7 @@ class HostExchange:
                 _fill(host, layouts, p, self._get(f"{here}part/{p}"))
             self._put(f"{here}all", bytes([bool(flag)]) + b"".join(h.tobytes() for h in host))
             if n > 0:  # every process has put its part of n, so has read all of n - 1
-                self._delete(f"{_PREFIX}{n - 1}/")
+                self._delete(f"{self._prefix}{n - 1}/")
         return treedef.unflatten(host), bool(flag)
 
     def _layout(self, leaves) -> list[dict]:
@@ -73,7 +80,7 @@ class HostExchange:
         try:
             self.client.key_value_set_bytes(key, value)
         except Exception as err:
-            raise LostCoordinator(_first_line(err)) from None
+            raise _lost(err) from None
 
     def _get(self, key: str) -> bytes:
         while True:
@@ -81,13 +88,19 @@ class HostExchange:
                 return self.client.blocking_key_value_get_bytes(key, _WAIT_MS)
             except Exception as err:
                 if "DEADLINE_EXCEEDED" not in str(err):
-                    raise LostCoordinator(_first_line(err)) from None
+                    raise _lost(err) from None
 
     def _delete(self, key: str) -> None:
         try:
             self.client.key_value_delete(key)
         except Exception as err:
-            raise LostCoordinator(_first_line(err)) from None
+            raise _lost(err) from None
+
+
+def _lost(err: BaseException) -> BaseException:
+    """:class:`LostCoordinator` for an error that says the store cannot be reached; any other
+    error (a bug here) as it is."""
+    return LostCoordinator(_first_line(err)) if any(w in str(err) for w in _GONE) else err
 
 
 def _first_line(err: BaseException) -> str:
@@ -162,7 +175,7 @@ def _unpack(leaves, data: bytes) -> list[np.ndarray]:
     """The whole arrays from process 0's bytes, in ``leaves``' shapes and dtypes."""
     out, at = [], 0
     for a in leaves:
-        dtype, shape = np.dtype(a.dtype), np.shape(a)
+        dtype, shape = np.asarray(a).dtype if not hasattr(a, "dtype") else np.dtype(a.dtype), np.shape(a)
         size = int(np.prod(shape, dtype=np.int64))
         out.append(np.frombuffer(data, dtype, size, at).reshape(shape).copy())
         at += size * dtype.itemsize

@@ -431,6 +431,7 @@ class _Run(NamedTuple):
 
 def _train(run: _Run, state, key, t_start: float) -> int:
     """Compile, make the updates from ``state`` and ``key``, write the final files; the exit code."""
+    import jax
     import numpy as np
 
     from pi2jax.learner import iteration as it
@@ -504,6 +505,7 @@ def _train(run: _Run, state, key, t_start: float) -> int:
                 who = f" (seed {seeds[s]})" if batched else ""
                 print(f"\nupdate {u + 1}{who}: every roll-out failed (NaN or inf cost); parameters left unchanged", file=sys.stderr)
             if stopping:
+                jax.block_until_ready(ahead)  # the call started ahead ends here: none in flight at exit
                 save_checkpoint(u + 1, step.fetch_later((state, key)))
                 if not args.no_plots:
                     _figures(rec, task, rec.snapshots_so_far())

@@ -1,6 +1,7 @@
 """One process of tests/test_host_exchange.py's two: ``python tests/exchange_peer.py PORT ID``.
-Exchanges three trees whose arrays are split over the 4 devices of 2 processes (2 each) and prints
-one JSON line: per call, whether every array came back whole and right, and process 0's flag."""
+Exchanges trees whose arrays are split over the 4 devices of 2 processes (2 each), three calls of
+one exchange then two of a second, and prints one JSON line: per call, whether every array came
+back whole and right, and process 0's flag; the calls whose keys are left in the store."""
 
 from __future__ import annotations
 
@@ -21,24 +22,29 @@ def main(port: int, process_id: int) -> None:
 
     mesh = Mesh(np.array(jax.devices()), ("d",))
     split, whole = NamedSharding(mesh, PartitionSpec("d")), NamedSharding(mesh, PartitionSpec())
-    exchange = distributed.host_exchange()
     calls = []
-    for n in range(3):
-        want = {"x": np.arange(24, dtype=np.float32).reshape(8, 3) + 100 * n,
-                "b": np.arange(8) % (n + 2) == 0, "r": np.array([n, 1, 2], np.int32),
-                "h": np.float64(n)}
+    for exchange, n_calls in ((distributed.host_exchange(), 3), (distributed.host_exchange(), 2)):
+        for n in range(n_calls):
+            want = {"x": np.arange(24, dtype=np.float32).reshape(8, 3) + 100 * n + 1000 * len(calls),
+                    "b": np.arange(8) % (n + 2) == 0, "r": np.array([n, 1, 2], np.int32),
+                    "h": np.float64(n)}
 
-        def on(value, sharding):
-            return jax.make_array_from_callback(value.shape, sharding, lambda index: value[index])
+            def on(value, sharding):
+                return jax.make_array_from_callback(value.shape, sharding, lambda index: value[index])
 
-        tree = {"x": on(want["x"], split), "b": on(want["b"], split), "r": on(want["r"], whole),
-                "h": want["h"]}
-        flag = n == 1 if process_id == 0 else True  # process 0's flag wins
-        got, agreed = exchange(tree, flag)
-        calls.append({"right": all(np.array_equal(got[k], want[k]) and np.asarray(got[k]).dtype == np.asarray(want[k]).dtype
-                                   for k in want), "flag": agreed})
-    left = sorted({k.split("/")[2] for k, _ in jd.global_state.client.key_value_dir_get_bytes("pi2jax/update/")})
-    print(json.dumps({"process": process_id, "calls": calls, "left": left}), flush=True)
+            tree = {"x": on(want["x"], split), "b": on(want["b"], split), "r": on(want["r"], whole),
+                    "h": want["h"]}
+            flag = n == 1 if process_id == 0 else True  # process 0's flag wins
+            got, agreed = exchange(tree, flag)
+            calls.append({"right": all(np.array_equal(got[k], want[k])
+                                       and np.asarray(got[k]).dtype == np.asarray(want[k]).dtype
+                                       for k in want), "flag": agreed})
+    # {exchange: its calls whose keys are still in the store}
+    left: dict = {}
+    for k, _ in jd.global_state.client.key_value_dir_get_bytes("pi2jax/update/"):
+        left.setdefault(k.split("/")[2], set()).add(k.split("/")[3])
+    print(json.dumps({"process": process_id, "calls": calls,
+                      "left": {e: sorted(c) for e, c in left.items()}}), flush=True)
     distributed.barrier("done")
     distributed.finish(0)
 

@@ -1,7 +1,7 @@
 """The training loop's per-update exchange (pi2jax/host_exchange.py): in one process a copy; over
 two processes of two devices each (a real distributed runtime on loopback), every process gets
-every array whole, and process 0's flag, and an exchange's keys are gone from the store by the
-next one."""
+every array whole, and process 0's flag, a second exchange in the same runtime too, and a call's
+keys are gone from the store by the next call."""
 
 from __future__ import annotations
 
@@ -50,8 +50,9 @@ def test_two_processes_get_every_array_whole_and_process_0s_flag():
         assert p.returncode == 0, err[-2000:]
     results = [json.loads(out.strip().splitlines()[-1]) for out, _ in outs]
     for r in results:
-        assert [c["right"] for c in r["calls"]] == [True, True, True], r
-        assert [c["flag"] for c in r["calls"]] == [False, True, False], r
-    # process 0 deleted call 0's keys at call 1 and call 1's at call 2, after it put call 2's
-    # whole arrays (process 1 may look before that delete)
-    assert set(results[0]["left"]) <= {"2"} and set(results[1]["left"]) <= {"1", "2"}, results
+        assert [c["right"] for c in r["calls"]] == [True] * 5, r
+        assert [c["flag"] for c in r["calls"]] == [False, True, False, False, True], r
+    # two exchanges, keys of their own; process 0 deleted a call's keys at the next call, after
+    # it put that call's whole arrays (process 1 may look before that delete)
+    assert results[0]["left"] == {"0": ["2"], "1": ["1"]}, results
+    assert set(results[1]["left"]["0"]) <= {"2"} and set(results[1]["left"]["1"]) <= {"0", "1"}, results
