@@ -4,8 +4,8 @@ With S learners split over several processes, each update's costs live on the pr
 computed them, and every process needs all of them (the history; process 0 writes it) and process
 0's stop flag (all stop after the same update). A collective for that would be queued on each
 device between two updates: the next update could not start before it, and every process would wait
-there for the slowest at every update (on a 2-core machine 2 processes then took 1.2-1.9x the
-time of one process of 2 devices per update: docs/cluster.md). Here the values go through the
+there for the slowest at every update (docs/cluster.md, the parts of an update: 54.9 ms against
+27.2 ms for the iteration alone, 2 processes at 8 seeds). Here the values go through the
 distributed runtime's key-value store instead: each process but 0 puts the parts of the arrays that
 process 0 lacks under the update's key, process 0 reads them, puts back the whole and its flag, and
 each process reads that. No device takes part, so a process may start its next update before the
@@ -175,7 +175,8 @@ def _unpack(leaves, data: bytes) -> list[np.ndarray]:
     """The whole arrays from process 0's bytes, in ``leaves``' shapes and dtypes."""
     out, at = [], 0
     for a in leaves:
-        dtype, shape = np.asarray(a).dtype if not hasattr(a, "dtype") else np.dtype(a.dtype), np.shape(a)
+        dtype = np.dtype(a.dtype) if hasattr(a, "dtype") else np.asarray(a).dtype  # a number too
+        shape = np.shape(a)
         size = int(np.prod(shape, dtype=np.int64))
         out.append(np.frombuffer(data, dtype, size, at).reshape(shape).copy())
         at += size * dtype.itemsize
